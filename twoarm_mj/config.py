@@ -1,0 +1,326 @@
+"""Run configuration: a YAML file plus ``--set key=value`` overrides, validated at the boundary.
+
+Every key, its unit and its default are declared once here (``Field(description=...)``); the
+README's key table is generated from these declarations (``config_reference``). Unknown keys,
+wrong types, wrong shapes and out-of-range values raise :class:`ConfigError` with one line per
+problem naming the field, the value and what is allowed. Files are read with ``yaml.safe_load``.
+
+Example::
+
+    cfg = load_config("configs/fig3_critical.yaml", ["follower.law=decoupled"])
+    cfg.follower.kp        # (900.0, 900.0, 900.0)
+"""
+
+from __future__ import annotations
+
+import difflib
+import enum
+import math
+from pathlib import Path
+from typing import Annotated, Any
+
+import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+
+from twoarm_mj.errors import ConfigError
+
+__all__ = [
+    "Config", "SimConfig", "LeaderConfig", "FollowerConfig", "TaskConfig", "SceneConfig",
+    "LinkConfig", "BaseConfig", "Law", "Integrator", "load_config", "apply_overrides",
+    "config_reference",
+]
+
+
+def _broadcast3(value: Any) -> Any:
+    """A scalar gain means the same gain on all three axes."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (value, value, value)
+    return value
+
+
+def _no_bool(value: Any) -> Any:
+    """YAML's ``yes``/``true`` are not numbers here, although pydantic would take them as 1."""
+    if isinstance(value, bool):
+        raise ValueError("a number is required, not a boolean")
+    if isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value):
+        raise ValueError("numbers are required, not booleans")
+    return value
+
+
+Num = Annotated[float, BeforeValidator(_no_bool), Field(allow_inf_nan=False)]
+Pos = Annotated[float, BeforeValidator(_no_bool), Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Gain3 = Annotated[tuple[NonNeg, NonNeg, NonNeg], BeforeValidator(_no_bool), BeforeValidator(_broadcast3)]
+Vec3 = Annotated[tuple[Num, Num, Num], BeforeValidator(_no_bool)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, use_enum_values=False)
+
+
+class Law(str, enum.Enum):
+    """Follower force law (notes/control-laws.md): the published one or full feed-forward."""
+
+    PAPER = "paper"
+    DECOUPLED = "decoupled"
+
+
+class Integrator(str, enum.Enum):
+    RK4 = "RK4"
+    EULER = "Euler"
+    IMPLICITFAST = "implicitfast"
+
+
+class SimConfig(_Model):
+    timestep: Pos = Field(0.0005, description="physics step; the controllers run every step [s]")
+    duration: Pos = Field(3.0, description="simulated time [s]")
+    integrator: Integrator = Field(Integrator.RK4, description="MuJoCo integrator: RK4 | Euler | implicitfast")
+    max_joint_velocity: Pos = Field(1.0e3, description="divergence: any |joint velocity| above this [rad/s]")
+    max_force: Pos = Field(1.0e4, description="divergence: any |F| component above this [N or N m]")
+    singular_tolerance: Pos = Field(
+        1.0e-3, description="divergence: follower |det J_a| / (l1 l2) below this (near-singular) [-]")
+
+    @model_validator(mode="after")
+    def _steps(self) -> "SimConfig":
+        if self.timestep > self.duration:
+            raise ValueError(f"timestep {self.timestep} s is longer than duration {self.duration} s")
+        return self
+
+
+class LeaderConfig(_Model):
+    kp: Gain3 = Field((900.0,) * 3, description="K_pb, leader position gain, Eq. 8 [1/s^2]")
+    kd: Gain3 = Field((60.0,) * 3, description="K_db, leader velocity gain, Eq. 8 [1/s]")
+
+
+class FollowerConfig(_Model):
+    law: Law = Field(Law.PAPER, description="force law: paper (Eq. 16) | decoupled (full feed-forward)")
+    kp: Gain3 = Field((900.0,) * 3, description="K_pf, force gain, Eq. 16 [1/s^2]")
+    kd: Gain3 = Field((60.0,) * 3, description="K_df, force-rate gain, Eq. 16 [1/s]")
+
+
+class TaskConfig(_Model):
+    object_start: Vec3 = Field((1.346, 0.0, 0.0), description="object centre start pose (x, y, phi) [m, m, rad]")
+    object_goal: Vec3 = Field((1.8, 0.0, 0.0), description="object centre goal pose (x, y, phi) [m, m, rad]")
+    move_time: Pos = Field(1.0, description="duration of the leader's joint-space cubic [s]")
+    initial_force: Vec3 = Field((20.0, 25.0, 0.0), description="F0, initial sensor reading (Fx, Fy, Fphi) [N, N, N m]")
+
+
+class LinkConfig(_Model):
+    length: Pos = Field(description="link length [m]")
+    mass: Pos = Field(description="point mass at the link's middle [kg]")
+    inertia: Pos = Field(description="inertia about the link centre, z axis [kg m^2]")
+
+
+class ObjectConfig(_Model):
+    length: Pos = Field(0.135, description="object length Le; its centre is Le/2 beyond the leader's tip [m]")
+    mass: Pos = Field(0.5, description="object mass [kg]")
+    inertia: Pos = Field(0.04, description="object inertia about its centre, z axis [kg m^2]")
+
+
+class BaseConfig(_Model):
+    x: Num = Field(description="base position x [m]")
+    y: Num = Field(description="base position y [m]")
+    yaw_deg: Num = Field(description="base heading about z [deg]")
+
+
+_TABLE1 = (LinkConfig(length=1.0, mass=2.0, inertia=0.2), LinkConfig(length=1.0, mass=2.0, inertia=0.2),
+           LinkConfig(length=0.5, mass=1.0, inertia=0.1))
+
+
+class SceneConfig(_Model):
+    links: tuple[LinkConfig, LinkConfig, LinkConfig] = Field(
+        _TABLE1, description="the three links of each arm, Table 1 (both arms alike)")
+    object: ObjectConfig = Field(ObjectConfig(), description="the carried object, Table 1 row Le")
+    gripper_stiffness: Vec3 = Field(
+        (100.0, 100.0, 100.0), description="K_pp = diag(k_x, k_y, k_phi), k_x = k_y [N/m, N/m, N m/rad]")
+    gravity: Vec3 = Field((0.0, -9.81, 0.0), description="gravity; the arms move in the x-y plane [m/s^2]")
+    leader_base: BaseConfig = Field(BaseConfig(x=0.0, y=0.0, yaw_deg=0.0), description="leader (arm b) base")
+    follower_base: BaseConfig = Field(BaseConfig(x=3.2, y=0.0, yaw_deg=180.0), description="follower (arm a) base")
+
+    @model_validator(mode="after")
+    def _stiffness(self) -> "SceneConfig":
+        kx, ky, kphi = self.gripper_stiffness
+        if min(kx, ky, kphi) <= 0:
+            raise ValueError(f"gripper_stiffness {list(self.gripper_stiffness)}: all three must be > 0")
+        if kx != ky:
+            raise ValueError(
+                f"gripper_stiffness {list(self.gripper_stiffness)}: k_x must equal k_y "
+                "(the translational spring is an isotropic zero-length tendon)")
+        return self
+
+
+class Config(_Model):
+    sim: SimConfig = SimConfig()
+    leader: LeaderConfig = LeaderConfig()
+    follower: FollowerConfig = FollowerConfig()
+    task: TaskConfig = TaskConfig()
+    scene: SceneConfig = SceneConfig()
+
+    def to_yaml(self) -> str:
+        """The fully resolved config, loadable again by :func:`load_config`."""
+        return yaml.dump(self.model_dump(mode="json"), Dumper=_FlowListDumper, sort_keys=False)
+
+
+class _FlowListDumper(yaml.SafeDumper):
+    """Writes lists of numbers on one line: ``kp: [900.0, 900.0, 900.0]``."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+    flow = all(isinstance(v, (int, float, str)) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_FlowListDumper.add_representer(list, _represent_list)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading and overrides
+
+
+def apply_overrides(data: dict, sets: list[str]) -> dict:
+    """Apply ``--set`` strings (``a.b.c=YAML``) to a nested dict, in order.
+
+    List items are addressed by index (``scene.links.1.mass=3``). Unknown keys are left for
+    validation to report, with a suggestion.
+    """
+    problems = []
+    for item in sets:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            problems.append(f"--set {item!r}: expected KEY=VALUE, e.g. follower.law=decoupled")
+            continue
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else None
+        except yaml.YAMLError as exc:
+            problems.append(f"--set {key}: value {raw!r} is not valid YAML ({_yaml_reason(exc)})")
+            continue
+        node, parts = data, key.split(".")
+        for depth, part in enumerate(parts):
+            last = depth == len(parts) - 1
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    problems.append(f"--set {key}: '{part}' is not an index of a list of {len(node)}")
+                    break
+                part = int(part)
+            if last:
+                node[part] = value
+                break
+            child = node[part] if isinstance(node, list) else node.setdefault(part, {})
+            if not isinstance(child, (dict, list)):
+                problems.append(f"--set {key}: '{'.'.join(parts[:depth + 1])}' is a value, not a section")
+                break
+            node = child
+    if problems:
+        raise ConfigError(problems)
+    return data
+
+
+def load_config(path: str | Path | None = None, sets: list[str] = ()) -> Config:
+    """Read, override and validate a config; raise :class:`ConfigError` on any bad input.
+
+    Args:
+        path: YAML file; ``None`` starts from the defaults (the paper's Fig. 3 scenario).
+        sets: ``--set`` strings applied after the file, in order.
+    """
+    data: Any = {}
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError([f"config: file '{path}' does not exist"])
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError([f"config: '{path}' is not valid YAML ({_yaml_reason(exc)})"]) from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError([f"config: cannot read '{path}' ({exc})"]) from None
+        if not isinstance(data, dict):
+            raise ConfigError([f"config: '{path}' must hold a mapping of sections, got {type(data).__name__}"])
+    base = Config().model_dump(mode="json")
+    merged = _merge(base, data)
+    apply_overrides(merged, list(sets))
+    try:
+        cfg = Config.model_validate(merged)
+    except ValidationError as exc:
+        raise ConfigError(_describe(exc)) from None
+    from twoarm_mj.kinematics import check_reachable  # kinematics needs a valid config first
+
+    check_reachable(cfg)
+    return cfg
+
+
+def _merge(base: Any, over: Any) -> Any:
+    """Deep-merge ``over`` onto the defaults; lists and values in ``over`` replace whole."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for k, v in over.items():
+            out[k] = _merge(base[k], v) if k in base else v
+        return out
+    return over
+
+
+def _yaml_reason(exc: yaml.YAMLError) -> str:
+    mark = getattr(exc, "problem_mark", None)
+    what = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return f"{what} at line {mark.line + 1}, column {mark.column + 1}" if mark else what
+
+
+def _describe(exc: ValidationError) -> list[str]:
+    """One line per pydantic error: field, value got, what is allowed."""
+    lines = []
+    for err in exc.errors():
+        loc = [str(p) for p in err["loc"]]
+        field = ".".join(loc) or "config"
+        value = err.get("input")
+        if err["type"] == "extra_forbidden":
+            parent = loc[:-1]
+            allowed = _keys_at(parent)
+            hint = difflib.get_close_matches(loc[-1], allowed, n=1)
+            lines.append(f"{field}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+                         + f"; allowed here: {', '.join(allowed)}")
+            continue
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "literal_error" or err["type"] == "enum":
+            msg = msg.replace("Input should be", "allowed:")
+        lines.append(f"{field}: got {_short(value)}; {msg}")
+    return lines
+
+
+def _keys_at(loc: list[str]) -> list[str]:
+    model: Any = Config
+    for part in loc:
+        if part.isdigit():
+            continue
+        field = model.model_fields.get(part)
+        if field is None:
+            return []
+        ann = field.annotation
+        if hasattr(ann, "__args__") and ann.__args__:  # tuple[LinkConfig, ...]
+            ann = ann.__args__[0]
+        model = ann
+    return list(getattr(model, "model_fields", {}))
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def config_reference() -> list[tuple[str, str, str]]:
+    """(dotted key, default, description) for every leaf key, in declaration order."""
+    rows: list[tuple[str, str, str]] = []
+    defaults = Config().model_dump(mode="json")
+
+    def walk(model: type[BaseModel], prefix: str, values: Any) -> None:
+        for name, field in model.model_fields.items():
+            ann, key = field.annotation, f"{prefix}{name}"
+            if isinstance(ann, type) and issubclass(ann, BaseModel):
+                walk(ann, key + ".", values[name])
+            else:
+                value = values[name]
+                if isinstance(value, float) and math.isfinite(value):
+                    value = f"{value:g}"
+                rows.append((key, str(value), field.description or ""))
+
+    walk(Config, "", defaults)
+    return rows

@@ -1,0 +1,73 @@
+"""Follower (arm a): direct force control, Eqs. 11-17 (notes/control-laws.md).
+
+With ``v = -K_df F' - K_pf F`` and a feed-forward acceleration ``a_ff`` (Eq. 16 as intended):
+
+    tau_a = H_a J_a^-1 (K_pp^-1 v + a_ff - J_a' q_a') + J_a^T F + C_a
+    =>  F'' + K_df F' + K_pf F = K_pp (a_ff - x_g'')           (exact model, no disturbance)
+
+``paper``:     a_ff = J_g H_b*^-1 J_g^T F, the grasp-point acceleration due to F only; the
+               leader's commanded motion drives the force loop (the coupling of Eq. 17):
+               F'' + K_df F' + K_pf F = -K_pp (J_g u_b + J_g' q_b').
+``decoupled``: a_ff = J_g (u_b + H_b*^-1 J_g^T F) + J_g' q_b', the whole predicted grasp-point
+               acceleration; then F'' + K_df F' + K_pf F = 0 axis by axis.
+
+Every function takes arrays with any leading batch shape ``...``; gains are diagonals.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twoarm_mj.config import Law
+
+__all__ = ["feedforward", "follower_torque"]
+
+
+def _mv(A, x):
+    return np.einsum("...ij,...j->...i", A, x)
+
+
+def _solve(A, b):
+    return np.linalg.solve(A, b[..., None])[..., 0]
+
+
+def feedforward(law: Law, F, J_g, Jd_g, H_b, u_b, qd_b):
+    """Feed-forward acceleration a_ff of the grasp point for the chosen law.
+
+    Args:
+        law: ``Law.PAPER`` or ``Law.DECOUPLED``.
+        F: (..., 3) sensor reading [N, N, N m].
+        J_g, Jd_g: (..., 3, 3) grasp-point Jacobian w.r.t. q_b and its time derivative.
+        H_b: (..., 3, 3) H_b* [kg m^2].
+        u_b: (..., 3) the leader's commanded acceleration (Eq. 8) [rad/s^2].
+        qd_b: (..., 3) leader joint velocities [rad/s].
+
+    Returns:
+        a_ff (..., 3) [m/s^2, m/s^2, rad/s^2].
+    """
+    reaction = _solve(H_b, np.einsum("...ji,...j->...i", J_g, F))  # H_b*^-1 J_g^T F
+    if law is Law.PAPER:
+        return _mv(J_g, reaction)
+    if law is Law.DECOUPLED:
+        return _mv(J_g, u_b + reaction) + _mv(Jd_g, qd_b)
+    raise ValueError(f"law must be one of {[m.value for m in Law]}, got {law!r}")
+
+
+def follower_torque(H_a, C_a, J_a, Jd_a, qd_a, F, F_dot, a_ff, kpp, kp, kd):
+    """Direct force law tau_a of Eq. 16.
+
+    Args:
+        H_a: (..., 3, 3) follower inertia [kg m^2].  C_a: (..., 3) its bias forces [N m].
+        J_a, Jd_a: (..., 3, 3) end-point Jacobian and its time derivative.
+        qd_a: (..., 3) follower joint velocities [rad/s].
+        F, F_dot: (..., 3) sensor reading and its rate [N, N, N m] and per second.
+        a_ff: (..., 3) feed-forward acceleration from :func:`feedforward`.
+        kpp: (..., 3) gripper stiffness diag(K_pp) [N/m, N/m, N m/rad].
+        kp, kd: (..., 3) diagonals of K_pf [1/s^2] and K_df [1/s].
+
+    Returns:
+        tau_a (..., 3) [N m].
+    """
+    v = -kd * F_dot - kp * F
+    x_acc = v / kpp + a_ff - _mv(Jd_a, qd_a)  # desired end-point acceleration x_a''
+    return _mv(H_a, _solve(J_a, x_acc)) + np.einsum("...ji,...j->...i", J_a, F) + C_a

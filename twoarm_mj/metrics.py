@@ -1,0 +1,113 @@
+"""A run's summary: verdict, settling times and peaks, computed from its trace.
+
+Bands: the force band is 2 % of max|F0_i| (the largest initial force component; 1 N if F0 is
+zero), on |F|, the Euclidean norm of (F_x, F_y, F_phi); the position band is 1 mm on the
+leader's end-position error |(x, y) - (x_des, y_des)| of the object centre. A settling time is
+the first time after which the quantity stays inside its band to the end of the run.
+
+Verdicts: ``converged`` both settled (inside their bands at the end), ``bounded`` finite but
+not settled, ``diverged`` stopped by the divergence detector.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from twoarm_mj.simulate import RunResult
+
+__all__ = ["Verdict", "Summary", "summarize", "settling_time", "FORCE_BAND_FRACTION", "POSITION_BAND"]
+
+FORCE_BAND_FRACTION = 0.02
+POSITION_BAND = 1e-3  # [m]
+
+
+class Verdict(str, enum.Enum):
+    CONVERGED = "converged"
+    BOUNDED = "bounded"
+    DIVERGED = "diverged"
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What ``summary.json`` holds. Times [s], forces [N], positions [m], joint errors [rad]."""
+
+    verdict: str
+    diverged_at: float | None
+    reason: str
+    steps: int
+    simulated_time: float
+    law: str
+    force_band: float
+    position_band: float
+    max_force_norm: float
+    final_force_norm: float
+    settling_time_force: float | None
+    settling_time_position: float | None
+    max_tracking_error: float
+    final_tracking_error: float
+    max_joint_error: float
+    wall_time: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def settling_time(values: np.ndarray, band: float, times: np.ndarray) -> float | None:
+    """First time after which ``values`` (N,) stay <= ``band`` to the end, or None."""
+    outside = np.flatnonzero(~(values <= band))  # NaN counts as outside
+    if outside.size == 0:
+        return float(times[0])
+    last = outside[-1]
+    return None if last == len(values) - 1 else float(times[last + 1])
+
+
+def summarize(result: RunResult) -> Summary:
+    """Summary of a finished or stopped run."""
+    cfg, tr = result.config, result.trace
+    times = tr["time"]
+    f0 = float(np.max(np.abs(cfg.task.initial_force)))
+    force_band = FORCE_BAND_FRACTION * (f0 if f0 > 0 else 1.0)
+    force = np.linalg.norm(tr["force"], axis=1)
+    pos_err = np.linalg.norm(tr["leader_pose"][:, :2] - tr["leader_pose_des"][:, :2], axis=1)
+    t_force = settling_time(force, force_band, times)
+    t_pos = settling_time(pos_err, POSITION_BAND, times)
+    div = result.divergence
+    if div is not None:
+        verdict, reason = Verdict.DIVERGED, div.reason
+    elif t_force is not None and t_pos is not None:
+        verdict = Verdict.CONVERGED
+        reason = f"|F| within {force_band:.3g} N after {t_force:.4g} s, position within 1 mm after {t_pos:.4g} s"
+    else:
+        verdict = Verdict.BOUNDED
+        parts = []
+        if t_force is None:
+            parts.append(f"|F| = {force[-1]:.3g} N outside the {force_band:.3g} N band at the end")
+        if t_pos is None:
+            parts.append(f"position error {pos_err[-1] * 1e3:.3g} mm outside the 1 mm band at the end")
+        reason = "; ".join(parts)
+    return Summary(
+        verdict=verdict.value,
+        diverged_at=None if div is None else float(div.time),
+        reason=reason,
+        steps=len(tr),
+        simulated_time=float(len(tr) * cfg.sim.timestep),
+        law=cfg.follower.law.value,
+        force_band=force_band,
+        position_band=POSITION_BAND,
+        max_force_norm=_finite_max(force),
+        final_force_norm=float(force[-1]),
+        settling_time_force=t_force,
+        settling_time_position=t_pos,
+        max_tracking_error=_finite_max(pos_err),
+        final_tracking_error=float(pos_err[-1]),
+        max_joint_error=_finite_max(np.abs(tr["error"]).max(axis=1)),
+        wall_time=result.wall_time,
+    )
+
+
+def _finite_max(x: np.ndarray) -> float:
+    finite = x[np.isfinite(x)]
+    return float(finite.max()) if finite.size else float("nan")

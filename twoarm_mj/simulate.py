@@ -1,0 +1,188 @@
+"""The runner: the paper's closed loop stepped in MuJoCo, with divergence detection.
+
+Each control step (every physics step, zero-order hold over it):
+
+1. ``mj_fwdPosition`` + ``mj_fwdVelocity`` bring kinematics, the mass matrix, ``qfrc_bias``
+   and ``cdof_dot`` to the current state (after an RK4 ``mj_step`` they describe the last
+   substep, not the new state);
+2. :class:`~twoarm_mj.dynamics.Terms` reads H, C, J, J', F, F' from mjData;
+3. the leader law (Eqs. 8-10) and the follower law (Eqs. 15-17) give the torques;
+4. the row is recorded and ``mj_step`` advances the physics.
+
+Divergence is never reset silently: the MJCF disables MuJoCo's auto-reset, and the run stops
+at the first of: a MuJoCo warning (bad qpos/qvel/qacc/ctrl), a non-finite state or torque, a
+joint velocity above ``sim.max_joint_velocity``, a force component above ``sim.max_force``, or
+a near-singular follower Jacobian (``|det J_a| / (l1 l2) < sim.singular_tolerance``, or a
+sign change of det J_a since the start, which a fast arm can pass between two samples: the
+follower law inverts J_a).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from twoarm_mj.config import Config
+from twoarm_mj.dynamics import Terms
+from twoarm_mj.follower import feedforward, follower_torque
+from twoarm_mj.kinematics import initial_state, leader_ik, leader_object_pose
+from twoarm_mj.leader import leader_acceleration, leader_torque
+from twoarm_mj.scene import SceneIndex, build_model
+from twoarm_mj.trace import COLUMNS, Trace, col
+from twoarm_mj.trajectory import cubic
+
+__all__ = ["Divergence", "RunResult", "simulate", "Simulation"]
+
+_BAD_WARNINGS = {
+    mujoco.mjtWarning.mjWARN_BADQPOS: "bad qpos (NaN, Inf or huge)",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "bad qvel (NaN, Inf or huge)",
+    mujoco.mjtWarning.mjWARN_BADQACC: "bad qacc (NaN, Inf or huge)",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "bad ctrl (NaN, Inf or huge)",
+}
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where and why a run was stopped: ``time`` [s], ``step`` (last recorded row), ``reason``."""
+
+    time: float
+    step: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished run: its config, trace, divergence (None if it ran to the end), wall time [s]."""
+
+    config: Config
+    trace: Trace
+    divergence: Divergence | None
+    wall_time: float
+
+
+class Simulation:
+    """A model, its data at the initial state, and the precomputed reference of one config."""
+
+    def __init__(self, cfg: Config):
+        self.cfg = cfg
+        self.model = build_model(cfg)
+        self.data = mujoco.MjData(self.model)
+        self.index = SceneIndex.of(self.model)
+        self.steps = max(1, int(round(cfg.sim.duration / cfg.sim.timestep)))
+        q_b0, q_a0 = initial_state(cfg)
+        self.data.qpos[self.index.qpos_b] = q_b0
+        self.data.qpos[self.index.qpos_a] = q_a0
+        self.data.qvel[:] = 0.0
+        self.times = np.arange(self.steps) * cfg.sim.timestep
+        q_goal = leader_ik(cfg.task.object_goal, cfg)
+        self.q_des, self.qd_des, self.qdd_des = cubic(q_b0, q_goal, cfg.task.move_time, self.times)
+        l1, l2 = cfg.scene.links[0].length, cfg.scene.links[1].length
+        self.det_scale = 1.0 / (l1 * l2)
+
+    def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 2000) -> RunResult:
+        """Step to the end or to the first sign of divergence.
+
+        Args:
+            progress: called as ``progress(steps_done, steps_total)`` every ``every`` steps.
+        """
+        cfg, m, d, ix = self.cfg, self.model, self.data, self.index
+        terms = Terms(m, ix, cfg)
+        rows = np.full((self.steps, len(COLUMNS)), np.nan)
+        kpb, kdb = np.asarray(cfg.leader.kp), np.asarray(cfg.leader.kd)
+        kpf, kdf = np.asarray(cfg.follower.kp), np.asarray(cfg.follower.kd)
+        kpp, law = terms.kpp, cfg.follower.law
+        vmax, fmax, det_tol = cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance
+        warn0 = {w: d.warning[w].number for w in _BAD_WARNINGS}
+        divergence = None
+        start = _time.perf_counter()
+        done = 0
+        for k in range(self.steps):
+            t = float(self.times[k])
+            mujoco.mj_fwdPosition(m, d)
+            mujoco.mj_fwdVelocity(m, d)
+            terms.update(d)
+            e = terms.q_b - self.q_des[k]
+            e_dot = terms.qd_b - self.qd_des[k]
+            u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
+            tau_b = leader_torque(terms.H_b, terms.C_b, u_b)
+            det = float(np.linalg.det(terms.J_a)) * self.det_scale
+            try:
+                a_ff = feedforward(law, terms.F, terms.J_g, terms.Jd_g, terms.H_b, u_b, terms.qd_b)
+                tau_a = follower_torque(terms.H_a, terms.C_a, terms.J_a, terms.Jd_a, terms.qd_a,
+                                        terms.F, terms.Fd, a_ff, kpp, kpf, kdf)
+            except np.linalg.LinAlgError:
+                tau_a = np.full(3, np.nan)
+            row = rows[k]
+            row[0] = self.times[k]
+            row[col["force"]] = terms.F
+            row[col["force_dot"]] = terms.Fd
+            row[col["error"]] = e
+            row[col["error_dot"]] = e_dot
+            row[col["leader_pose"]] = terms.x_b
+            row[col["tau_leader"]] = tau_b
+            row[col["tau_follower"]] = tau_a
+            row[col["leader_q"]] = terms.q_b
+            row[col["leader_qd"]] = terms.qd_b
+            row[col["follower_q"]] = terms.q_a
+            row[col["follower_qd"]] = terms.qd_a
+            row[col["follower_det"].start] = det
+            done = k + 1
+            if k == 0:
+                det0 = det
+            reason = self._check_before(terms, tau_b, tau_a, det, det0, vmax, fmax, det_tol)
+            if reason:
+                divergence = Divergence(t, k, reason)
+                break
+            d.ctrl[ix.ctrl_b] = tau_b
+            d.ctrl[ix.ctrl_a] = tau_a
+            mujoco.mj_step(m, d)
+            reason = self._check_after(d, warn0)
+            if reason:
+                divergence = Divergence(d.time, k, reason)
+                break
+            if progress is not None and done % every == 0:
+                progress(done, self.steps)
+        wall = _time.perf_counter() - start
+        if progress is not None:
+            progress(self.steps if divergence is None else done, self.steps)
+        rows = rows[:done]
+        rows[:, col["leader_pose_des"]] = leader_object_pose(self.q_des[:done], cfg)
+        return RunResult(cfg, Trace(rows), divergence, wall)
+
+    @staticmethod
+    def _check_before(terms: Terms, tau_b, tau_a, det, det0, vmax, fmax, det_tol) -> str | None:
+        state = (terms.q_b, terms.q_a, terms.qd_b, terms.qd_a, terms.F)
+        if not all(np.isfinite(x).all() for x in state):
+            return "non-finite state (NaN or Inf in joints or force)"
+        vel = max(np.abs(terms.qd_b).max(), np.abs(terms.qd_a).max())
+        if vel > vmax:
+            return f"joint velocity {vel:.4g} rad/s above sim.max_joint_velocity = {vmax:g}"
+        force = np.abs(terms.F).max()
+        if force > fmax:
+            return f"force component {force:.4g} above sim.max_force = {fmax:g}"
+        if abs(det) < det_tol or det * det0 < 0:
+            what = "near-singular" if abs(det) < det_tol else "crossed a singularity since the start"
+            return (f"follower Jacobian {what}: det(J_a)/(l1 l2) = {det:.3g} (tolerance "
+                    f"sim.singular_tolerance = {det_tol:g}, q_a2 = {terms.q_a[1]:.4g} rad)")
+        if not (np.isfinite(tau_b).all() and np.isfinite(tau_a).all()):
+            return "non-finite torque (singular matrix in a control law)"
+        return None
+
+    @staticmethod
+    def _check_after(d: mujoco.MjData, warn0: dict) -> str | None:
+        for w, what in _BAD_WARNINGS.items():
+            if d.warning[w].number > warn0[w]:
+                return f"MuJoCo warning: {what} at dof {d.warning[w].lastinfo}"
+        if not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
+            return "non-finite state after the physics step"
+        return None
+
+
+def simulate(cfg: Config, *, progress: Callable[[int, int], None] | None = None) -> RunResult:
+    """Build the scene of ``cfg`` and run it; see :class:`Simulation`."""
+    return Simulation(cfg).run(progress=progress)
