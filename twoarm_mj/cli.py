@@ -34,7 +34,7 @@ out = Console(highlight=False)
 
 def _fail_input(problems: list[str]) -> None:
     for line in problems:
-        err.print(f"error: {line}", markup=False)
+        typer.echo(f"error: {line}", err=True)
     raise typer.Exit(2)
 
 
@@ -49,8 +49,8 @@ def _guard(fn: Callable[[], None]) -> None:
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         if os.environ.get("TWOARM_MJ_DEBUG"):
             raise
-        err.print(f"internal error: {type(exc).__name__}: {exc} (TWOARM_MJ_DEBUG=1 shows the traceback)",
-                  markup=False)
+        typer.echo(f"internal error: {type(exc).__name__}: {exc} (TWOARM_MJ_DEBUG=1 shows the traceback)",
+                   err=True)
         raise typer.Exit(1) from None
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
 from twoarm_mj.errors import ConfigError
 
@@ -47,11 +47,19 @@ def _no_bool(value: Any) -> Any:
     return value
 
 
+def _three(value: Any) -> Any:
+    """Vectors are (x, y, phi) or per-joint triples: exactly three numbers."""
+    value = _no_bool(value)
+    if isinstance(value, (list, tuple)) and len(value) != 3:
+        raise ValueError(f"expected 3 values, got {len(value)}")
+    return value
+
+
 Num = Annotated[float, BeforeValidator(_no_bool), Field(allow_inf_nan=False)]
 Pos = Annotated[float, BeforeValidator(_no_bool), Field(gt=0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-Gain3 = Annotated[tuple[NonNeg, NonNeg, NonNeg], BeforeValidator(_no_bool), BeforeValidator(_broadcast3)]
-Vec3 = Annotated[tuple[Num, Num, Num], BeforeValidator(_no_bool)]
+Gain3 = Annotated[tuple[NonNeg, NonNeg, NonNeg], BeforeValidator(_three), BeforeValidator(_broadcast3)]
+Vec3 = Annotated[tuple[Num, Num, Num], BeforeValidator(_three)]
 
 
 class _Model(BaseModel):
@@ -80,11 +88,13 @@ class SimConfig(_Model):
     singular_tolerance: Pos = Field(
         1.0e-3, description="divergence: follower |det J_a| / (l1 l2) below this (near-singular) [-]")
 
-    @model_validator(mode="after")
-    def _steps(self) -> "SimConfig":
-        if self.timestep > self.duration:
-            raise ValueError(f"timestep {self.timestep} s is longer than duration {self.duration} s")
-        return self
+    @field_validator("duration")
+    @classmethod
+    def _at_least_one_step(cls, duration: float, info: ValidationInfo) -> float:
+        timestep = info.data.get("timestep")
+        if timestep is not None and timestep > duration:
+            raise ValueError(f"shorter than one step (sim.timestep = {timestep:g} s)")
+        return duration
 
 
 class LeaderConfig(_Model):
@@ -128,7 +138,7 @@ _TABLE1 = (LinkConfig(length=1.0, mass=2.0, inertia=0.2), LinkConfig(length=1.0,
 
 
 class SceneConfig(_Model):
-    links: tuple[LinkConfig, LinkConfig, LinkConfig] = Field(
+    links: Annotated[tuple[LinkConfig, LinkConfig, LinkConfig], BeforeValidator(_three)] = Field(
         _TABLE1, description="the three links of each arm, Table 1 (both arms alike)")
     object: ObjectConfig = Field(ObjectConfig(), description="the carried object, Table 1 row Le")
     gripper_stiffness: Vec3 = Field(
@@ -137,16 +147,14 @@ class SceneConfig(_Model):
     leader_base: BaseConfig = Field(BaseConfig(x=0.0, y=0.0, yaw_deg=0.0), description="leader (arm b) base")
     follower_base: BaseConfig = Field(BaseConfig(x=3.2, y=0.0, yaw_deg=180.0), description="follower (arm a) base")
 
-    @model_validator(mode="after")
-    def _stiffness(self) -> "SceneConfig":
-        kx, ky, kphi = self.gripper_stiffness
-        if min(kx, ky, kphi) <= 0:
-            raise ValueError(f"gripper_stiffness {list(self.gripper_stiffness)}: all three must be > 0")
-        if kx != ky:
-            raise ValueError(
-                f"gripper_stiffness {list(self.gripper_stiffness)}: k_x must equal k_y "
-                "(the translational spring is an isotropic zero-length tendon)")
-        return self
+    @field_validator("gripper_stiffness")
+    @classmethod
+    def _stiffness(cls, k: tuple[float, float, float]) -> tuple[float, float, float]:
+        if min(k) <= 0:
+            raise ValueError("all three must be > 0")
+        if k[0] != k[1]:
+            raise ValueError("k_x must equal k_y (the translational spring is an isotropic zero-length tendon)")
+        return k
 
 
 class Config(_Model):
@@ -266,23 +274,30 @@ def _yaml_reason(exc: yaml.YAMLError) -> str:
 
 
 def _describe(exc: ValidationError) -> list[str]:
-    """One line per pydantic error: field, value got, what is allowed."""
-    lines = []
+    """One line per problem: field, value got, what is allowed (per-item errors merged)."""
+    lines: list[str] = []
     for err in exc.errors():
         loc = [str(p) for p in err["loc"]]
-        field = ".".join(loc) or "config"
-        value = err.get("input")
         if err["type"] == "extra_forbidden":
-            parent = loc[:-1]
-            allowed = _keys_at(parent)
+            allowed = _keys_at(loc[:-1])
             hint = difflib.get_close_matches(loc[-1], allowed, n=1)
-            lines.append(f"{field}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+            lines.append(f"{'.'.join(loc)}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
                          + f"; allowed here: {', '.join(allowed)}")
             continue
-        msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "literal_error" or err["type"] == "enum":
-            msg = msg.replace("Input should be", "allowed:")
-        lines.append(f"{field}: got {_short(value)}; {msg}")
+        if loc and loc[-1].isdigit() and err["type"] != "model_type":  # item of a vector: name the vector
+            loc = loc[:-1]
+        field = ".".join(loc) or "config"
+        msg = err["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
+        if err["type"] == "missing":
+            msg = "missing, and required"
+        if err["type"] in ("model_type", "dict_type"):
+            keys = _keys_at([p for p in loc if not p.isdigit()])
+            msg = f"must be a mapping with keys {', '.join(keys)}" if keys else msg
+        value = err.get("input")
+        got = "" if isinstance(value, dict) else f"got {_short(value)}; "
+        line = f"{field}: {got}{msg}"
+        if line not in lines:
+            lines.append(line)
     return lines
 
 
