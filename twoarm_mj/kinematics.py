@@ -77,8 +77,13 @@ def grasp_pose(q_b: np.ndarray, cfg: Config) -> np.ndarray:
 
 
 def follower_end_pose(q_a: np.ndarray, cfg: Config) -> np.ndarray:
-    """Follower end pose x_a (..., 3), phi_a = yaw_a + sum(q_a) + pi (unwrapped)."""
-    return _pose_along(q_a, cfg, cfg.scene.follower_base, 0.0, math.pi)
+    """Follower end pose x_a (..., 3), phi_a = yaw_a + sum(q_a) + pi, less whole turns.
+
+    The whole turns are those :func:`phi_offset` wraps away, so that phi_a - phi_g is the
+    rotational spring's own angle phi_offset + sum(q_a) - sum(q_b).
+    """
+    yaw_a, yaw_b = (math.radians(b.yaw_deg) for b in (cfg.scene.follower_base, cfg.scene.leader_base))
+    return _pose_along(q_a, cfg, cfg.scene.follower_base, 0.0, phi_offset(cfg) + yaw_b - yaw_a)
 
 
 def _ik(tip: np.ndarray, heading3: float, lengths, base: BaseConfig, who: str) -> np.ndarray:

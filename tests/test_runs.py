@@ -1,0 +1,101 @@
+"""Every shipped config runs and behaves as its paper figure describes; runs are deterministic."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from conftest import CONFIGS, run_config
+from twoarm_mj.config import load_config
+from twoarm_mj.metrics import settling_time, summarize
+from twoarm_mj.simulate import Simulation, simulate
+
+EXPECTED = {
+    "fig2_overdamped": "converged",
+    "fig3_critical": "converged",
+    "fig4_underdamped": "converged",
+    "fig5_small_gains": "diverged",
+}
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+def test_every_config_gets_its_expected_verdict(path):
+    assert path.stem in EXPECTED, f"add the expected verdict of {path.name} to EXPECTED"
+    result = run_config(path.stem)
+    summary = summarize(result)
+    assert summary.verdict == EXPECTED[path.stem], summary.reason
+    assert np.isfinite(result.trace.data).all()
+    if summary.verdict != "diverged":
+        assert summary.steps == round(result.config.sim.duration / result.config.sim.timestep)
+
+
+def _force(name):
+    return run_config(name).trace["force"]
+
+
+def test_critical_gains_regulate_fastest_and_without_overshoot():
+    s = {n: summarize(run_config(n)) for n in ("fig2_overdamped", "fig3_critical", "fig4_underdamped")}
+    assert s["fig3_critical"].settling_time_force < s["fig4_underdamped"].settling_time_force
+    assert s["fig3_critical"].settling_time_force < s["fig2_overdamped"].settling_time_force / 2
+    band = s["fig3_critical"].force_band
+    f3 = _force("fig3_critical")
+    assert (f3[:, :2] > -band).all(), "critically damped: F_x, F_y never swing past zero"
+
+
+def test_underdamped_force_oscillates_then_settles():
+    f = _force("fig4_underdamped")[:, 1]
+    crossings = np.count_nonzero(np.diff(np.sign(f[np.abs(f) > 0.05])) != 0)
+    assert crossings >= 3
+    assert abs(f[-1]) < 0.01
+
+
+def test_overdamped_leader_lags_its_command():
+    slow, fast = summarize(run_config("fig2_overdamped")), summarize(run_config("fig3_critical"))
+    assert slow.settling_time_position > 2 * fast.settling_time_position
+
+
+def test_small_gains_diverge_and_the_run_stops_at_once():
+    result = run_config("fig5_small_gains")
+    summary = summarize(result)
+    div = result.divergence
+    assert div is not None and summary.diverged_at == pytest.approx(div.time)
+    assert summary.steps == div.step + 1 < round(result.config.sim.duration / result.config.sim.timestep)
+    # the force grew before the stop: the loop is unstable, not merely slow
+    assert summary.max_force_norm > 1.3 * np.linalg.norm(result.config.task.initial_force)
+    assert "follower Jacobian" in div.reason or "velocity" in div.reason or "force" in div.reason
+
+
+def test_runs_are_bit_identical():
+    cfg = load_config(None, ["sim.duration=0.4", "follower.kd=12", "leader.kd=12"])
+    a, b = simulate(cfg).trace.data, simulate(cfg).trace.data
+    assert a.tobytes() == b.tobytes()
+
+
+def test_a_blow_up_stops_the_run_where_it_happens():
+    cfg = load_config(None, ["sim.integrator=Euler", "sim.timestep=0.05", "sim.duration=5"])
+    result = simulate(cfg)
+    assert result.divergence is not None and len(result.trace) < 100
+    assert (np.diff(result.trace["time"]) > 0).all(), "time never jumps back"
+
+
+def test_mujoco_auto_reset_is_off_and_its_warning_stops_the_run():
+    sim = Simulation(load_config())
+    d = sim.data
+    warn0 = {w: d.warning[w].number for w in mujoco.mjtWarning.__members__.values()
+             if w != mujoco.mjtWarning.mjNWARNING}
+    q_before = d.qpos.copy()
+    d.qvel[0] = np.nan
+    mujoco.mj_step(sim.model, d)
+    assert d.time > 0 and not np.array_equal(d.qpos, sim.model.qpos0), "no silent reset"
+    assert not np.isfinite(d.qpos[0]) or d.qpos[0] != q_before[0]
+    reason = Simulation._check_after(d, warn0)
+    assert reason is not None and "MuJoCo warning: bad qvel" in reason
+
+
+def test_settling_time_is_first_time_after_which_values_stay_in_band():
+    t = np.arange(6) * 0.5
+    assert settling_time(np.array([5, 3, 0.5, 2, 0.4, 0.1]), 1.0, t) == 2.0
+    assert settling_time(np.array([5, 3, 0.5, 0.4, 0.3, 2]), 1.0, t) is None
+    assert settling_time(np.zeros(6), 1.0, t) == 0.0
+    assert settling_time(np.array([0, 0, np.nan, 0, 0, 0]), 1.0, t) == 1.5
