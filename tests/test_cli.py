@@ -130,7 +130,7 @@ def test_an_internal_error_exits_1_without_a_traceback(tmp_path, root, monkeypat
     def boom(*args, **kwargs):
         raise RuntimeError("simulated failure")
 
-    monkeypatch.setattr("twoarm_mj.simulate.Simulation.run", boom)
+    monkeypatch.setattr("twoarm_mj.runner.Simulation.run", boom)
     res = invoke("run", root / "configs/fig3_critical.yaml", "--out", tmp_path / "x")
     assert res.exit_code == 1
     assert "internal error: RuntimeError: simulated failure" in res.stderr

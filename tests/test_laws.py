@@ -12,7 +12,7 @@ from twoarm_mj.config import Law, load_config
 from twoarm_mj.follower import feedforward, follower_torque
 from twoarm_mj.leader import leader_acceleration, leader_torque
 from twoarm_mj.scene import SceneIndex, build_model
-from twoarm_mj.simulate import simulate
+from twoarm_mj.runner import simulate
 from twoarm_mj.trajectory import cubic
 from twoarm_mj.kinematics import initial_state, leader_ik
 

@@ -9,7 +9,7 @@ import pytest
 from conftest import CONFIGS, run_config
 from twoarm_mj.config import load_config
 from twoarm_mj.metrics import settling_time, summarize
-from twoarm_mj.simulate import Simulation, simulate
+from twoarm_mj.runner import Simulation, simulate
 
 EXPECTED = {
     "fig2_overdamped": "converged",

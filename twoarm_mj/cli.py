@@ -86,7 +86,7 @@ def run(
 
     def body() -> None:
         from twoarm_mj.rundir import write_run
-        from twoarm_mj.simulate import Simulation
+        from twoarm_mj.runner import Simulation
 
         cfg = load_config(config, sets or [])
         target = out_dir if out_dir is not None else Path("runs") / config.stem

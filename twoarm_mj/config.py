@@ -82,11 +82,11 @@ class Integrator(str, enum.Enum):
 class SimConfig(_Model):
     timestep: Pos = Field(0.0005, description="physics step; the controllers run every step [s]")
     duration: Pos = Field(3.0, description="simulated time [s]")
-    integrator: Integrator = Field(Integrator.RK4, description="MuJoCo integrator: RK4 | Euler | implicitfast")
-    max_joint_velocity: Pos = Field(1.0e3, description="divergence: any |joint velocity| above this [rad/s]")
-    max_force: Pos = Field(1.0e4, description="divergence: any |F| component above this [N or N m]")
+    integrator: Integrator = Field(Integrator.RK4, description="MuJoCo integrator: RK4, Euler or implicitfast")
+    max_joint_velocity: Pos = Field(1.0e3, description="divergence: any joint speed above this [rad/s]")
+    max_force: Pos = Field(1.0e4, description="divergence: any force component above this in magnitude [N or N m]")
     singular_tolerance: Pos = Field(
-        1.0e-3, description="divergence: follower |det J_a| / (l1 l2) below this (near-singular) [-]")
+        1.0e-3, description="divergence: follower abs(det J_a) / (l1 l2) below this, or its sign flipped [-]")
 
     @field_validator("duration")
     @classmethod
@@ -103,7 +103,7 @@ class LeaderConfig(_Model):
 
 
 class FollowerConfig(_Model):
-    law: Law = Field(Law.PAPER, description="force law: paper (Eq. 16) | decoupled (full feed-forward)")
+    law: Law = Field(Law.PAPER, description="force law: paper (Eq. 16) or decoupled (full feed-forward)")
     kp: Gain3 = Field((900.0,) * 3, description="K_pf, force gain, Eq. 16 [1/s^2]")
     kd: Gain3 = Field((60.0,) * 3, description="K_df, force-rate gain, Eq. 16 [1/s]")
 
@@ -329,8 +329,14 @@ def config_reference() -> list[tuple[str, str, str]]:
     def walk(model: type[BaseModel], prefix: str, values: Any) -> None:
         for name, field in model.model_fields.items():
             ann, key = field.annotation, f"{prefix}{name}"
+            items = getattr(ann, "__args__", None) or ()
             if isinstance(ann, type) and issubclass(ann, BaseModel):
                 walk(ann, key + ".", values[name])
+            elif items and all(isinstance(a, type) and issubclass(a, BaseModel) for a in items):
+                rows.append((key, f"{len(items)} items", field.description or ""))
+                for sub, sub_field in items[0].model_fields.items():
+                    per_item = ", ".join(f"{v[sub]:g}" for v in values[name])
+                    rows.append((f"{key}.<i>.{sub}", per_item, sub_field.description or ""))
             else:
                 value = values[name]
                 if isinstance(value, float) and math.isfinite(value):

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from twoarm_mj.simulate import RunResult
+from twoarm_mj.runner import RunResult
 
 __all__ = ["Verdict", "Summary", "summarize", "settling_time", "FORCE_BAND_FRACTION", "POSITION_BAND"]
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from twoarm_mj.simulate import RunResult
+from twoarm_mj.runner import RunResult
 
 __all__ = ["write_recording", "SERIES"]
 

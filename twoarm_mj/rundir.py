@@ -14,7 +14,7 @@ from pathlib import Path
 
 from twoarm_mj.metrics import Summary, summarize
 from twoarm_mj.recording import write_recording
-from twoarm_mj.simulate import RunResult
+from twoarm_mj.runner import RunResult
 
 __all__ = ["write_run", "FILES"]
 

@@ -78,7 +78,7 @@ class Simulation:
         self.data.qpos[self.index.qpos_b] = q_b0
         self.data.qpos[self.index.qpos_a] = q_a0
         self.data.qvel[:] = 0.0
-        self.times = np.arange(self.steps) * cfg.sim.timestep
+        self.times = np.round(np.arange(self.steps) * cfg.sim.timestep, 12)  # k dt, no float fuzz
         q_goal = leader_ik(cfg.task.object_goal, cfg)
         self.q_des, self.qd_des, self.qdd_des = cubic(q_b0, q_goal, cfg.task.move_time, self.times)
         l1, l2 = cfg.scene.links[0].length, cfg.scene.links[1].length

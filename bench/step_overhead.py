@@ -1,0 +1,59 @@
+"""Per-step cost of a run against a bare ``mj_step`` loop on the same model, in one process.
+
+    python bench/step_overhead.py [--steps N] [--repeat R]
+
+Prints both per-step wall times and their ratio (the run: dynamics terms, both control laws,
+divergence checks, buffering the trace; the recording is written after the loop and is not
+counted). Best of R repeats for each, interleaved, so background load affects both alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+
+from twoarm_mj.config import load_config
+from twoarm_mj.runner import Simulation
+
+
+def bare_step(sim: Simulation, steps: int) -> float:
+    """Seconds per step of mj_step alone from the run's initial state, constant ctrl."""
+    m, d = sim.model, mujoco.MjData(sim.model)
+    d.qpos[:] = sim.data.qpos
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    return (time.perf_counter() - t0) / steps
+
+
+def run_step(cfg, steps: int) -> float:
+    sim = Simulation(cfg)
+    t0 = time.perf_counter()
+    result = sim.run()
+    assert result.divergence is None and len(result.trace) == steps
+    return (time.perf_counter() - t0) / steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=6000)
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--config", default="configs/fig3_critical.yaml")
+    args = parser.parse_args()
+    cfg = load_config(args.config, [f"sim.duration={args.steps * 0.0005}", "sim.timestep=0.0005"])
+    sim = Simulation(cfg)
+    bare, ours = [], []
+    for _ in range(args.repeat):
+        bare.append(bare_step(sim, args.steps))
+        ours.append(run_step(cfg, args.steps))
+    b, o = min(bare), min(ours)
+    print(f"integrator {cfg.sim.integrator.value}, {args.steps} steps, best of {args.repeat}")
+    print(f"bare mj_step      {b * 1e6:8.2f} us/step")
+    print(f"twoarm-mj run     {o * 1e6:8.2f} us/step")
+    print(f"ratio             {o / b:8.2f}")
+
+
+if __name__ == "__main__":
+    main()
