@@ -9,7 +9,7 @@ import pytest
 from conftest import CONFIGS, run_config
 from twoarm_mj.config import load_config
 from twoarm_mj.metrics import settling_time, summarize
-from twoarm_mj.runner import Simulation, simulate
+from twoarm_mj.runner import Simulation, _mujoco_reason, simulate
 
 EXPECTED = {
     "fig2_overdamped": "converged",
@@ -89,7 +89,7 @@ def test_mujoco_auto_reset_is_off_and_its_warning_stops_the_run():
     mujoco.mj_step(sim.model, d)
     assert d.time > 0 and not np.array_equal(d.qpos, sim.model.qpos0), "no silent reset"
     assert not np.isfinite(d.qpos[0]) or d.qpos[0] != q_before[0]
-    reason = Simulation._check_after(d, warn0)
+    reason = _mujoco_reason(d, warn0)
     assert reason is not None and "MuJoCo warning: bad qvel" in reason
 
 

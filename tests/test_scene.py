@@ -119,10 +119,10 @@ def test_mass_matrix_and_gravity_match_an_independent_planar_model(model):
         for dofs, qadr, base, yaw, obj in ((ix.dof_b, ix.qpos_b, (0, 0), 0.0, True),
                                            (ix.dof_a, ix.qpos_a, (3.2, 0), math.pi, False)):
             M_ref, g_ref = planar_arm(data.qpos[qadr], base, yaw, arm_bodies(obj))
-            np.testing.assert_allclose(M[np.ix_(dofs, dofs)], M_ref, atol=1e-12)
+            np.testing.assert_allclose(M[dofs, dofs], M_ref, atol=1e-12)
             np.testing.assert_allclose(data.qfrc_bias[dofs], g_ref, atol=1e-11)
         # the two arms are separate trees: no inertial coupling
-        assert not M[np.ix_(ix.dof_a, ix.dof_b)].any()
+        assert not M[ix.dof_a, ix.dof_b].any()
 
 
 def test_gripper_spring_applies_exactly_minus_Ja_T_F_and_plus_Jg_T_F(model):

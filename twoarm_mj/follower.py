@@ -24,7 +24,7 @@ __all__ = ["feedforward", "follower_torque"]
 
 
 def _mv(A, x):
-    return np.einsum("...ij,...j->...i", A, x)
+    return (A @ x[..., None])[..., 0]
 
 
 def _solve(A, b):
@@ -45,7 +45,7 @@ def feedforward(law: Law, F, J_g, Jd_g, H_b, u_b, qd_b):
     Returns:
         a_ff (..., 3) [m/s^2, m/s^2, rad/s^2].
     """
-    reaction = _solve(H_b, np.einsum("...ji,...j->...i", J_g, F))  # H_b*^-1 J_g^T F
+    reaction = _solve(H_b, _mv(np.swapaxes(J_g, -1, -2), F))  # H_b*^-1 J_g^T F
     if law is Law.PAPER:
         return _mv(J_g, reaction)
     if law is Law.DECOUPLED:
@@ -70,4 +70,4 @@ def follower_torque(H_a, C_a, J_a, Jd_a, qd_a, F, F_dot, a_ff, kpp, kp, kd):
     """
     v = -kd * F_dot - kp * F
     x_acc = v / kpp + a_ff - _mv(Jd_a, qd_a)  # desired end-point acceleration x_a''
-    return _mv(H_a, _solve(J_a, x_acc)) + np.einsum("...ji,...j->...i", J_a, F) + C_a
+    return _mv(H_a, _solve(J_a, x_acc)) + _mv(np.swapaxes(J_a, -1, -2), F) + C_a

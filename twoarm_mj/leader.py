@@ -41,4 +41,4 @@ def leader_torque(H_b, C_b, u_b):
     Returns:
         tau_b (..., 3) [N m].
     """
-    return np.einsum("...ij,...j->...i", H_b, u_b) + C_b
+    return (H_b @ u_b[..., None])[..., 0] + C_b

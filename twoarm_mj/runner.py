@@ -91,21 +91,23 @@ class Simulation:
             progress: called as ``progress(steps_done, steps_total)`` every ``every`` steps.
         """
         cfg, m, d, ix = self.cfg, self.model, self.data, self.index
-        terms = Terms(m, ix, cfg)
+        terms = Terms(m, d, ix, cfg)
         rows = np.full((self.steps, len(COLUMNS)), np.nan)
         kpb, kdb = np.asarray(cfg.leader.kp), np.asarray(cfg.leader.kd)
         kpf, kdf = np.asarray(cfg.follower.kp), np.asarray(cfg.follower.kd)
         kpp, law = terms.kpp, cfg.follower.law
-        vmax, fmax, det_tol = cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance
-        warn0 = {w: d.warning[w].number for w in _BAD_WARNINGS}
-        divergence = None
+        limits = (cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance)
+        warn0 = _warnings(d)
+        c_force, c_fdot, c_err, c_edot = col["force"], col["force_dot"], col["error"], col["error_dot"]
+        c_pose, c_tb, c_ta = col["leader_pose"], col["tau_leader"], col["tau_follower"]
+        c_qb, c_qdb, c_qa, c_qda, c_det = (col[g] for g in ("leader_q", "leader_qd", "follower_q",
+                                                             "follower_qd", "follower_det"))
+        divergence, det0, done = None, None, 0
         start = _time.perf_counter()
-        done = 0
         for k in range(self.steps):
-            t = float(self.times[k])
             mujoco.mj_fwdPosition(m, d)
             mujoco.mj_fwdVelocity(m, d)
-            terms.update(d)
+            terms.update()
             e = terms.q_b - self.q_des[k]
             e_dot = terms.qd_b - self.qd_des[k]
             u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
@@ -119,34 +121,24 @@ class Simulation:
                 tau_a = np.full(3, np.nan)
             row = rows[k]
             row[0] = self.times[k]
-            row[col["force"]] = terms.F
-            row[col["force_dot"]] = terms.Fd
-            row[col["error"]] = e
-            row[col["error_dot"]] = e_dot
-            row[col["leader_pose"]] = terms.x_b
-            row[col["tau_leader"]] = tau_b
-            row[col["tau_follower"]] = tau_a
-            row[col["leader_q"]] = terms.q_b
-            row[col["leader_qd"]] = terms.qd_b
-            row[col["follower_q"]] = terms.q_a
-            row[col["follower_qd"]] = terms.qd_a
-            row[col["follower_det"].start] = det
+            row[c_force], row[c_fdot], row[c_err], row[c_edot] = terms.F, terms.Fd, e, e_dot
+            row[c_pose], row[c_tb], row[c_ta] = terms.x_b, tau_b, tau_a
+            row[c_qb], row[c_qdb], row[c_qa], row[c_qda] = terms.q_b, terms.qd_b, terms.q_a, terms.qd_a
+            row[c_det] = det
             done = k + 1
-            if k == 0:
+            if det0 is None:
                 det0 = det
-            reason = self._check_before(terms, tau_b, tau_a, det, det0, vmax, fmax, det_tol)
+            reason = _check(d, terms.F, tau_b, tau_a, det, det0, *limits)
             if reason:
-                divergence = Divergence(t, k, reason)
+                divergence = Divergence(float(self.times[k]), k, _mujoco_reason(d, warn0) or reason)
                 break
             d.ctrl[ix.ctrl_b] = tau_b
             d.ctrl[ix.ctrl_a] = tau_a
             mujoco.mj_step(m, d)
-            reason = self._check_after(d, warn0)
-            if reason:
-                divergence = Divergence(d.time, k, reason)
-                break
             if progress is not None and done % every == 0:
                 progress(done, self.steps)
+        if divergence is None and (reason := _mujoco_reason(d, warn0)):
+            divergence = Divergence(float(d.time), done - 1, reason)  # a warning on the last step
         wall = _time.perf_counter() - start
         if progress is not None:
             progress(self.steps if divergence is None else done, self.steps)
@@ -154,33 +146,40 @@ class Simulation:
         rows[:, col["leader_pose_des"]] = leader_object_pose(self.q_des[:done], cfg)
         return RunResult(cfg, Trace(rows), divergence, wall)
 
-    @staticmethod
-    def _check_before(terms: Terms, tau_b, tau_a, det, det0, vmax, fmax, det_tol) -> str | None:
-        state = (terms.q_b, terms.q_a, terms.qd_b, terms.qd_a, terms.F)
-        if not all(np.isfinite(x).all() for x in state):
-            return "non-finite state (NaN or Inf in joints or force)"
-        vel = max(np.abs(terms.qd_b).max(), np.abs(terms.qd_a).max())
-        if vel > vmax:
-            return f"joint velocity {vel:.4g} rad/s above sim.max_joint_velocity = {vmax:g}"
-        force = np.abs(terms.F).max()
-        if force > fmax:
-            return f"force component {force:.4g} above sim.max_force = {fmax:g}"
-        if abs(det) < det_tol or det * det0 < 0:
-            what = "near-singular" if abs(det) < det_tol else "crossed a singularity since the start"
-            return (f"follower Jacobian {what}: det(J_a)/(l1 l2) = {det:.3g} (tolerance "
-                    f"sim.singular_tolerance = {det_tol:g}, q_a2 = {terms.q_a[1]:.4g} rad)")
-        if not (np.isfinite(tau_b).all() and np.isfinite(tau_a).all()):
-            return "non-finite torque (singular matrix in a control law)"
-        return None
 
-    @staticmethod
-    def _check_after(d: mujoco.MjData, warn0: dict) -> str | None:
-        for w, what in _BAD_WARNINGS.items():
-            if d.warning[w].number > warn0[w]:
-                return f"MuJoCo warning: {what} at dof {d.warning[w].lastinfo}"
-        if not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
-            return "non-finite state after the physics step"
-        return None
+def _warnings(d: mujoco.MjData) -> dict:
+    return {w: d.warning[w].number for w in _BAD_WARNINGS}
+
+
+def _mujoco_reason(d: mujoco.MjData, warn0: dict) -> str | None:
+    """MuJoCo's own account of a bad state, if its warning counters rose since ``warn0``.
+
+    With auto-reset disabled such a warning always leaves a NaN, Inf or |x| > 1e10 in the
+    state, which :func:`_check` sees at the next step; the counters are read only then.
+    """
+    for w, what in _BAD_WARNINGS.items():
+        if d.warning[w].number > warn0[w]:
+            return f"MuJoCo warning: {what} at dof {d.warning[w].lastinfo}"
+    return None
+
+
+def _check(d: mujoco.MjData, F, tau_b, tau_a, det, det0, vmax, fmax, det_tol) -> str | None:
+    """The reason the state at the start of this step counts as diverged, or None."""
+    vel = np.abs(d.qvel).max()
+    if not (vel <= vmax and math.isfinite(d.qpos.sum())):  # NaN fails every comparison
+        if math.isfinite(vel) and math.isfinite(d.qpos.sum()):
+            return f"joint velocity {vel:.4g} rad/s above sim.max_joint_velocity = {vmax:g}"
+        return "non-finite state (NaN or Inf in joint positions or velocities)"
+    force = np.abs(F).max()
+    if not force <= fmax:
+        return f"force component {force:.4g} above sim.max_force = {fmax:g}"
+    if abs(det) < det_tol or det * det0 < 0:
+        what = "near-singular" if abs(det) < det_tol else "crossed a singularity since the start"
+        return (f"follower Jacobian {what}: det(J_a)/(l1 l2) = {det:.3g} (tolerance "
+                f"sim.singular_tolerance = {det_tol:g})")
+    if not (math.isfinite(tau_b.sum()) and math.isfinite(tau_a.sum())):
+        return "non-finite torque (singular matrix in a control law)"
+    return None
 
 
 def simulate(cfg: Config, *, progress: Callable[[int, int], None] | None = None) -> RunResult:

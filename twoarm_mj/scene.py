@@ -99,18 +99,18 @@ class SceneIndex:
     """Names resolved once into indices, for use outside and inside the hot loop.
 
     Attributes:
-        qpos_b, qpos_a: qpos addresses of leader / follower joints (3,).
-        dof_b, dof_a: dof addresses (3,).
+        qpos_b, qpos_a: qpos addresses of leader / follower joints, as slices of length 3.
+        dof_b, dof_a: their dof addresses, as slices.
         ctrl_b, ctrl_a: actuator indices (3,).
         site_ee_a, site_grasp, site_object, site_ee_b: site ids.
         body_ee_a, body_grasp: body ids carrying those sites (for ``mj_jacDot``).
         tendon_xy, tendon_phi: gripper tendon ids.
     """
 
-    qpos_b: np.ndarray
-    qpos_a: np.ndarray
-    dof_b: np.ndarray
-    dof_a: np.ndarray
+    qpos_b: slice
+    qpos_a: slice
+    dof_b: slice
+    dof_a: slice
     ctrl_b: np.ndarray
     ctrl_a: np.ndarray
     site_ee_a: int
@@ -124,8 +124,11 @@ class SceneIndex:
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> "SceneIndex":
-        def joints(arm: str, attr: str) -> np.ndarray:
-            return np.array([getattr(model.joint(f"{arm}_q{i}"), attr)[0] for i in (1, 2, 3)])
+        def joints(arm: str, attr: str) -> slice:
+            adr = [int(getattr(model.joint(f"{arm}_q{i}"), attr)[0]) for i in (1, 2, 3)]
+            if adr != list(range(adr[0], adr[0] + 3)):
+                raise ValueError(f"{arm} joints must have consecutive {attr}, got {adr}")
+            return slice(adr[0], adr[0] + 3)  # a slice gives views into mjData, no copies
 
         def actuators(arm: str) -> np.ndarray:
             return np.array([model.actuator(f"{arm}_tau{i}").id for i in (1, 2, 3)])
