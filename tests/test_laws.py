@@ -10,10 +10,11 @@ import pytest
 
 from twoarm_mj.config import Law, load_config
 from twoarm_mj.follower import feedforward, follower_torque
-from twoarm_mj.leader import leader_acceleration, leader_torque
+from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
 from twoarm_mj.scene import SceneIndex, build_model
 from twoarm_mj.runner import simulate
 from twoarm_mj.trajectory import cubic
+from twoarm_mj.dynamics import Terms
 from twoarm_mj.kinematics import initial_state, leader_ik
 
 
@@ -32,7 +33,7 @@ def test_laws_accept_a_leading_batch_axis(law):
     kp, kd, kpp = rng.uniform(1, 900, (n, 3)), rng.uniform(1, 60, (n, 3)), rng.uniform(10, 200, (n, 3))
     u = leader_acceleration(e, ed, qdd, kp, kd)
     tau_b = leader_torque(H_b, C_b, u)
-    a_ff = feedforward(law, F, J_g, Jd_g, H_b, u, qd_b)
+    a_ff = feedforward(law, reaction_acceleration(H_b, J_g, F), J_g, Jd_g, u, qd_b)
     tau_a = follower_torque(H_a, C_a, J_a, Jd_a, qd_a, F, Fd, a_ff, kpp, kp, kd)
     for i in range(n):
         u_i = leader_acceleration(e[i], ed[i], qdd[i], kp[i], kd[i])
@@ -42,6 +43,32 @@ def test_laws_accept_a_leading_batch_axis(law):
         x_acc = (-kd[i] * Fd[i] - kp[i] * F[i]) / kpp[i] + aff_i - Jd_a[i] @ qd_a[i]
         ref = H_a[i] @ np.linalg.solve(J_a[i], x_acc) + J_a[i].T @ F[i] + C_a[i]
         np.testing.assert_allclose(tau_a[i], ref, rtol=1e-10, atol=1e-9)
+
+
+def test_terms_match_mujoco_and_the_batch_reaction():
+    """Terms reads H, J, F from mjData; its mj_solveM reaction equals the batch formula."""
+    cfg = load_config()
+    model = build_model(cfg)
+    data = mujoco.MjData(model)
+    ix = SceneIndex.of(model)
+    rng = np.random.default_rng(4)
+    terms = Terms(model, data, ix, cfg)
+    for _ in range(5):
+        data.qpos[:] = rng.uniform(-3, 3, model.nq)
+        data.qvel[:] = rng.uniform(-2, 2, model.nv)
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
+        terms.update()
+        np.testing.assert_allclose(terms.react_b, reaction_acceleration(terms.H_b, terms.J_g, terms.F),
+                                   rtol=1e-10, atol=1e-12)
+        # F' from the Jacobians equals the spring tendons' own velocities
+        k = np.array(cfg.scene.gripper_stiffness)
+        d_xy = data.site_xpos[ix.site_ee_a][:2] - data.site_xpos[ix.site_grasp][:2]
+        np.testing.assert_allclose(terms.F[:2] @ d_xy / np.linalg.norm(d_xy) / k[0],
+                                   data.ten_length[ix.tendon_xy], rtol=1e-12)
+        np.testing.assert_allclose(terms.Fd[2], k[2] * data.ten_velocity[ix.tendon_phi], rtol=1e-12)
+        np.testing.assert_allclose(terms.F[:2] @ terms.Fd[:2] / (k[0] ** 2 * data.ten_length[ix.tendon_xy]),
+                                   data.ten_velocity[ix.tendon_xy], rtol=1e-10)
 
 
 def second_order_response(f0, c, k, t):

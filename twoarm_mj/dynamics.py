@@ -37,6 +37,8 @@ class Terms:
         J_g, Jd_g (3, 3): grasp-point Jacobian and its derivative w.r.t. q_b.
         q_b, qd_b, q_a, qd_a (3,): joint positions [rad] and velocities [rad/s].
         F (3,): sensor reading K_pp (x_a - x_g) (Eq. 13) [N, N, N m]; Fd (3,): its rate.
+        react_b (3,): H_b*^-1 J_g^T F, the leader's acceleration due to F (Eq. 10) [rad/s^2],
+            solved with MuJoCo's own factorisation of the mass matrix (``mj_solveM``).
         x_b (3,): object-centre pose (x, y, phi) [m, m, rad].
     """
 
@@ -58,6 +60,10 @@ class Terms:
         self._p_o = data.site_xpos[index.site_object]
         self.J_a, self.Jd_a, self.J_g, self.Jd_g = (np.zeros((3, 3)) for _ in range(4))
         self.F, self.Fd, self.x_b = np.zeros(3), np.zeros(3), np.zeros(3)
+        # M is block diagonal (two separate trees), so solving with the leader's generalised
+        # force alone yields H_b*^-1 J_g^T F in the leader block.
+        self._gen, self._acc = np.zeros((1, nv)), np.zeros((1, nv))
+        self.react_b = self._acc[0, b]
 
     def _planar(self, key: str, out: np.ndarray, dofs: slice) -> None:
         out[:2] = self._jacp[key][:2, dofs]
@@ -81,6 +87,8 @@ class Terms:
         F[1] = k[1] * (p_a[1] - p_g[1])
         F[2] = k[2] * (d.ten_length[ix.tendon_phi] - self._rest_phi)
         np.multiply(k, self.J_a @ self.qd_a - self.J_g @ self.qd_b, out=self.Fd)
+        self._gen[0, ix.dof_b] = self.J_g.T @ F
+        mujoco.mj_solveM(m, d, self._acc, self._gen)
         self.x_b[0], self.x_b[1] = self._p_o[0], self._p_o[1]
         self.x_b[2] = self._yaw_b + self.q_b.sum()
         return self

@@ -31,21 +31,20 @@ def _solve(A, b):
     return np.linalg.solve(A, b[..., None])[..., 0]
 
 
-def feedforward(law: Law, F, J_g, Jd_g, H_b, u_b, qd_b):
+def feedforward(law: Law, reaction, J_g, Jd_g, u_b, qd_b):
     """Feed-forward acceleration a_ff of the grasp point for the chosen law.
 
     Args:
         law: ``Law.PAPER`` or ``Law.DECOUPLED``.
-        F: (..., 3) sensor reading [N, N, N m].
+        reaction: (..., 3) H_b*^-1 J_g^T F, the leader's joint acceleration due to F (the
+            right-hand side of Eq. 10; :func:`twoarm_mj.leader.reaction_acceleration`) [rad/s^2].
         J_g, Jd_g: (..., 3, 3) grasp-point Jacobian w.r.t. q_b and its time derivative.
-        H_b: (..., 3, 3) H_b* [kg m^2].
         u_b: (..., 3) the leader's commanded acceleration (Eq. 8) [rad/s^2].
         qd_b: (..., 3) leader joint velocities [rad/s].
 
     Returns:
         a_ff (..., 3) [m/s^2, m/s^2, rad/s^2].
     """
-    reaction = _solve(H_b, _mv(np.swapaxes(J_g, -1, -2), F))  # H_b*^-1 J_g^T F
     if law is Law.PAPER:
         return _mv(J_g, reaction)
     if law is Law.DECOUPLED:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["leader_acceleration", "leader_torque"]
+__all__ = ["leader_acceleration", "leader_torque", "reaction_acceleration"]
 
 
 def leader_acceleration(e, e_dot, qdd_des, kp, kd):
@@ -42,3 +42,18 @@ def leader_torque(H_b, C_b, u_b):
         tau_b (..., 3) [N m].
     """
     return (H_b @ u_b[..., None])[..., 0] + C_b
+
+
+def reaction_acceleration(H_b, J_g, F):
+    """H_b*^-1 J_g^T F, the leader's joint acceleration caused by the force (Eq. 10's right side).
+
+    Args:
+        H_b: (..., 3, 3) H_b* [kg m^2].  J_g: (..., 3, 3) grasp-point Jacobian.
+        F: (..., 3) sensor reading [N, N, N m].
+
+    Returns:
+        (..., 3) [rad/s^2]. A single run gets the same from MuJoCo's factorised mass matrix
+        (``mj_solveM`` in :class:`twoarm_mj.dynamics.Terms`).
+    """
+    rhs = (np.swapaxes(J_g, -1, -2) @ F[..., None])
+    return np.linalg.solve(H_b, rhs)[..., 0]

@@ -114,7 +114,7 @@ class Simulation:
             tau_b = leader_torque(terms.H_b, terms.C_b, u_b)
             det = float(np.linalg.det(terms.J_a)) * self.det_scale
             try:
-                a_ff = feedforward(law, terms.F, terms.J_g, terms.Jd_g, terms.H_b, u_b, terms.qd_b)
+                a_ff = feedforward(law, terms.react_b, terms.J_g, terms.Jd_g, u_b, terms.qd_b)
                 tau_a = follower_torque(terms.H_a, terms.C_a, terms.J_a, terms.Jd_a, terms.qd_a,
                                         terms.F, terms.Fd, a_ff, kpp, kpf, kdf)
             except np.linalg.LinAlgError:
