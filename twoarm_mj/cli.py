@@ -20,7 +20,7 @@ from rich.table import Table
 from rich.text import Text
 
 from twoarm_mj.config import config_reference, load_config
-from twoarm_mj.errors import ConfigError
+from twoarm_mj.errors import ConfigError, UserFacingError
 
 app = typer.Typer(
     add_completion=False,
@@ -44,6 +44,9 @@ def _guard(fn: Callable[[], None]) -> None:
         fn()
     except ConfigError as exc:
         _fail_input(exc.problems)
+    except UserFacingError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from None
     except (typer.Exit, KeyboardInterrupt):
         raise
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
@@ -81,6 +84,7 @@ def run(
     out_dir: Optional[Path] = typer.Option(None, "--out", help="run folder [default: runs/<config stem>/]"),
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
     no_recording: bool = typer.Option(False, "--no-recording", help="skip recording.rrd"),
+    plot: bool = typer.Option(False, "--plot", help="also write plot.png (the paper's figure layout)"),
 ) -> None:
     """Simulate one config and write its run folder."""
 
@@ -96,8 +100,60 @@ def run(
             result = sim.run(progress=bar)
         finally:
             bar.close()
-        summary = write_run(result, target, recording=not no_recording)
+        summary = write_run(result, target, recording=not no_recording, plot=plot)
         _print_summary(summary, target)
+
+    _guard(body)
+
+
+@app.command()
+def figures(
+    out_dir: Path = typer.Option(Path("figures"), "--out", help="where the PNGs go"),
+    runs_dir: Path = typer.Option(Path("runs"), "--runs", help="run folders to reuse or write"),
+    configs_dir: Path = typer.Option(Path("configs"), "--configs", help="folder holding the paper's fig*.yaml"),
+) -> None:
+    """Write fig2.png ... fig5.png (the paper's Figs. 2-5) and compare.png, running what is missing."""
+
+    def body() -> None:
+        from twoarm_mj.figures import PAPER_FIGURES, compare_figure, run_figure, save
+        from twoarm_mj.rundir import run_or_reuse
+
+        paths = {key: configs_dir / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
+        missing = [f"--configs: '{p}' does not exist (run from the repository root or pass --configs)"
+                   for p in paths.values() if not p.is_file()]
+        if missing:
+            raise ConfigError(missing)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        panels = []
+        for key, (stem, title) in PAPER_FIGURES.items():
+            stored, reused = run_or_reuse(load_config(paths[key]), runs_dir / stem)
+            save(run_figure(stored.trace, stored.summary, stored.config, title), out_dir / f"{key}.png")
+            panels.append((title, stored.trace, stored.summary))
+            out.print(f"{key}.png  {stem}: {stored.summary.verdict} "
+                      f"({'reused' if reused else 'simulated'} {stored.path})", markup=False, highlight=False)
+        save(compare_figure(panels), out_dir / "compare.png")
+        out.print(f"compare.png; figures in {out_dir}/", markup=False)
+
+    _guard(body)
+
+
+@app.command()
+def view(
+    target: Path = typer.Argument(..., help="a run folder or a .rrd file"),
+    web: bool = typer.Option(False, "--web", help="serve the web viewer instead of opening a window"),
+    port: int = typer.Option(9090, "--port", help="web viewer port (--web)"),
+    bind: str = typer.Option("127.0.0.1", "--bind", help="address to serve on (--web); 0.0.0.0 for all"),
+) -> None:
+    """Open a run's recording in the rerun viewer (or serve it to a browser with --web)."""
+
+    def body() -> None:
+        from twoarm_mj.viewer import open_viewer, resolve_recording, serve_web
+
+        rrd = resolve_recording(target)
+        if web:
+            serve_web(rrd, port=port, bind=bind, say=typer.echo)
+        else:
+            open_viewer(rrd)
 
     _guard(body)
 

@@ -17,3 +17,10 @@ class ConfigError(TwoArmError):
     def __init__(self, problems: list[str]):
         self.problems = list(problems)
         super().__init__("\n".join(self.problems))
+
+
+class UserFacingError(TwoArmError):
+    """A failure the user can act on that is not bad input (e.g. no display for the viewer).
+
+    The CLI prints its message on one line and exits 1, without a traceback.
+    """

@@ -10,13 +10,17 @@ import json
 import math
 import os
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 
+from twoarm_mj.config import Config, load_config
+from twoarm_mj.errors import ConfigError
 from twoarm_mj.metrics import Summary, summarize
 from twoarm_mj.recording import write_recording
-from twoarm_mj.runner import RunResult
+from twoarm_mj.runner import RunResult, simulate
+from twoarm_mj.trace import Trace
 
-__all__ = ["write_run", "FILES"]
+__all__ = ["write_run", "read_run", "StoredRun", "run_or_reuse", "FILES"]
 
 FILES = ("trace.parquet", "summary.json", "config.yaml", "recording.rrd")
 
@@ -29,8 +33,13 @@ def _json_safe(value):
     return value
 
 
-def write_run(result: RunResult, out: str | Path, *, recording: bool = True) -> Summary:
-    """Write the run folder ``out`` (replacing an older one only once the new one is complete)."""
+def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plot: bool = False) -> Summary:
+    """Write the run folder ``out`` (replacing an older one only once the new one is complete).
+
+    Args:
+        recording: write ``recording.rrd``.
+        plot: write ``plot.png``, the run in the paper's figure layout.
+    """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
@@ -43,7 +52,11 @@ def write_run(result: RunResult, out: str | Path, *, recording: bool = True) -> 
         (tmp / "summary.json").write_text(json.dumps(_json_safe(summary.to_dict()), indent=2, allow_nan=False) + "\n")
         (tmp / "config.yaml").write_text(result.config.to_yaml())
         if recording:
-            write_recording(result, tmp / "recording.rrd")
+            write_recording(result, summary, tmp / "recording.rrd")
+        if plot:
+            from twoarm_mj.figures import run_figure, save  # matplotlib only when asked
+
+            save(run_figure(result.trace, summary, result.config, title=out.name), tmp / "plot.png")
         old = None
         if out.exists():
             old = out.with_name(f".{out.name}.{os.getpid()}.old")
@@ -55,3 +68,37 @@ def write_run(result: RunResult, out: str | Path, *, recording: bool = True) -> 
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return summary
+
+
+@dataclass(frozen=True)
+class StoredRun:
+    """A run read back from its folder."""
+
+    path: Path
+    config: Config
+    trace: Trace
+    summary: Summary
+
+
+def read_run(path: str | Path) -> StoredRun:
+    """Read a run folder written by :func:`write_run`."""
+    path = Path(path)
+    summary = Summary(**json.loads((path / "summary.json").read_text()))
+    return StoredRun(path, load_config(path / "config.yaml"), Trace.read_parquet(path / "trace.parquet"), summary)
+
+
+def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True) -> tuple[StoredRun, bool]:
+    """The run folder ``out`` of ``cfg``: reused if it holds exactly this config, else simulated.
+
+    Returns:
+        (the run, whether it was reused).
+    """
+    out = Path(out)
+    try:
+        stored = read_run(out)
+        if stored.config == cfg and (not recording or (out / "recording.rrd").is_file()):
+            return stored, True
+    except (OSError, ValueError, TypeError, ConfigError):
+        pass  # missing, partial or from another version: simulate afresh
+    write_run(simulate(cfg), out, recording=recording)
+    return read_run(out), False
