@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -52,10 +53,27 @@ def serve_web(rrd: Path, *, port: int, bind: str, say: Callable[[str], None], gr
     grpc_port = grpc_port or port + 1
     cmd = _rerun("--serve-web", "--web-viewer-port", str(port), "--port", str(grpc_port), "--bind", bind, str(rrd))
     host = "127.0.0.1" if bind in ("0.0.0.0", "::") else bind
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # its own process group: `python -m rerun` runs the real binary as a child, and stopping
+    # the group stops both
+    posix = os.name == "posix"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=posix)
     say(f"serving {rrd} at {web_url(port, grpc_port, host)}  (Ctrl-C stops)")
+
+    def stop(signum, frame):  # SIGTERM too, so the server never outlives this process
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
     try:
         return proc.wait()
     except KeyboardInterrupt:
-        proc.terminate()
-        return proc.wait()
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if posix:
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        elif proc.poll() is None:
+            proc.terminate()
+        proc.wait()

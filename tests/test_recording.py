@@ -1,0 +1,83 @@
+"""The rerun recording read back: series equal the trace sample for sample, the file is whole."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import run_config
+from twoarm_mj.metrics import summarize
+from twoarm_mj.recording import SERIES, write_recording
+from twoarm_mj.recording_scene import ARROW_SCALE, scene_rows
+
+
+def read_entities(path):
+    """{entity: [record batches]} of the recording store in an .rrd file."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).stream():
+        out.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+    return out
+
+
+def column(batches, name):
+    """(sim_time ns, values) of a temporal column over all of an entity's chunks, time-ordered."""
+    parts = [b for b in batches if name in b.schema.names and "sim_time" in b.schema.names]
+    t = np.concatenate([b.column("sim_time").cast("int64").to_numpy() for b in parts])
+    v = np.concatenate([np.array(b.column(name).to_pylist(), dtype=float) for b in parts])
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
+
+
+@pytest.fixture(scope="module")
+def fig3_recording(tmp_path_factory):
+    result = run_config("fig3_critical")
+    path = tmp_path_factory.mktemp("rec") / "recording.rrd"
+    write_recording(result, summarize(result), path)
+    return result, path, read_entities(path)
+
+
+def test_every_series_equals_the_trace_sample_for_sample(fig3_recording):
+    result, _, entities = fig3_recording
+    tr = result.trace
+    expected_t = np.arange(len(tr), dtype=np.int64) * 500_000  # integer nanoseconds, no float drift
+    for entity, (group, names, _) in SERIES.items():
+        t, values = column(entities[f"/{entity}"], "Scalars:scalars")
+        np.testing.assert_array_equal(t, expected_t, err_msg=entity)
+        np.testing.assert_array_equal(values, tr[group], err_msg=entity)
+    steps = np.concatenate([b.column("step").to_numpy() for b in entities["/force/F"] if "step" in b.schema.names])
+    np.testing.assert_array_equal(np.sort(steps), np.arange(len(tr)))
+
+
+def test_the_file_has_its_footer_and_no_temporary_is_left(fig3_recording):
+    _, path, _ = fig3_recording
+    assert b"RRF2FOOT" in path.read_bytes()[-16:]
+    assert [p.name for p in path.parent.iterdir()] == ["recording.rrd"]
+
+
+def test_the_scene_moves_and_the_force_arrow_is_F_at_the_grasp_point(fig3_recording):
+    result, _, entities = fig3_recording
+    tr = result.trace
+    rows = scene_rows(len(tr), result.config.sim.timestep)
+    t, vectors = column(entities["/scene/force"], "Arrows3D:vectors")
+    vectors = vectors.reshape(-1, 3)  # one arrow instance per row
+    np.testing.assert_array_equal(t, rows * 500_000)
+    np.testing.assert_allclose(vectors[:, :2], tr["force"][rows, :2] * ARROW_SCALE, rtol=1e-6, atol=1e-9)
+    assert np.linalg.norm(vectors[0]) > 0.3 and np.linalg.norm(vectors[-1]) < 1e-6, "the arrow shrinks to zero"
+    _, links = column(entities["/scene/links"], "Capsules3D:translations")
+    assert links.shape == (len(rows), 6, 3) and not np.allclose(links[0], links[-1]), "the arms move"
+    _, grasp = column(entities["/scene/grasp"], "Points3D:positions")
+    grasp = grasp.reshape(-1, 3)
+    np.testing.assert_allclose(grasp[-1, 0], result.config.task.object_goal[0] + 0.0675, atol=1e-3)
+
+
+def test_the_verdict_is_marked_where_the_run_diverged(tmp_path):
+    result = run_config("fig5_small_gains")
+    summary = summarize(result)
+    write_recording(result, summary, tmp_path / "r.rrd")
+    entities = read_entities(tmp_path / "r.rrd")
+    t, _ = column(entities["/force/verdict"], "Scalars:scalars")
+    assert t.tolist() == [int(round(summary.diverged_at * 1e9))]
+    text = [b.column("TextLog:text").to_pylist() for b in entities["/events"]]
+    assert "diverged" in str(text) and summary.reason[:30] in str(text)
