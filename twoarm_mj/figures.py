@@ -39,11 +39,14 @@ def _gains(cfg: Config) -> str:
             f"K_p {fmt(cfg.follower.kp)}, K_d {fmt(cfg.follower.kd)}")
 
 
-def _draw(ax_f, ax_m, trace: Trace, summary: Summary, *, legend: bool = True) -> None:
-    """Forces on ``ax_f``; x (left axis) and y (right axis) of the object centre on ``ax_m``."""
+def _draw(ax_f, ax_m, trace: Trace, summary: Summary) -> list:
+    """Forces on ``ax_f``; x (left axis) and y (right axis) of the object centre on ``ax_m``.
+
+    Returns the line handles, for a legend.
+    """
     t = trace["time"]
-    ax_f.plot(t, trace["force_x"], color="#1f77b4", label="F_x")
-    ax_f.plot(t, trace["force_y"], color="#2ca02c", label="F_y")
+    forces = [ax_f.plot(t, trace["force_x"], color="#1f77b4", label="F_x")[0],
+              ax_f.plot(t, trace["force_y"], color="#2ca02c", label="F_y")[0]]
     ax_f.axhline(0.0, color="0.6", lw=0.8)
     ax_f.set_ylabel("interaction force [N]")
     ax_y = ax_m.twinx()  # y moves by millimetres while x moves by half a metre
@@ -66,9 +69,7 @@ def _draw(ax_f, ax_m, trace: Trace, summary: Summary, *, legend: bool = True) ->
     for ax in (ax_f, ax_m):
         ax.grid(True, alpha=0.3)
         ax.set_xlim(0.0, end)
-    if legend:
-        ax_f.legend(loc="upper right")
-        ax_m.legend(handles=lines, loc="best", ncol=2, fontsize="small")
+    return forces + lines
 
 
 def _verdict_line(summary: Summary) -> str:
@@ -82,9 +83,11 @@ def run_figure(trace: Trace, summary: Summary, cfg: Config, title: str) -> Figur
     """One run in the paper's layout: forces above, task-space motion below."""
     fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
     ax_f, ax_m = fig.subplots(2, 1, sharex=True)
-    _draw(ax_f, ax_m, trace, summary)
+    handles = _draw(ax_f, ax_m, trace, summary)
+    ax_f.legend(handles=handles[:2], loc="upper right")
+    ax_m.legend(handles=handles[2:], loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=4, fontsize="small",
+                frameon=False, title="leader motion in task space", title_fontsize="small")
     ax_f.set_title(f"Interaction forces ({_verdict_line(summary)})", fontsize="medium")
-    ax_m.set_title("Leader motion in task space", fontsize="medium")
     fig.suptitle(f"{title}\n{_gains(cfg)}", fontsize="medium")
     return fig
 
@@ -94,12 +97,14 @@ def compare_figure(runs: list[tuple[str, Trace, Summary]]) -> Figure:
     fig = Figure(figsize=COMPARE_SIZE, dpi=DPI, layout="constrained")
     axes = fig.subplots(2, len(runs), sharex="col", squeeze=False)
     for i, (title, trace, summary) in enumerate(runs):
-        _draw(axes[0, i], axes[1, i], trace, summary, legend=i == 0)
+        handles = _draw(axes[0, i], axes[1, i], trace, summary)
         axes[0, i].set_title(f"{title}\n{_verdict_line(summary)}", fontsize="medium")
         if i:
             axes[0, i].set_ylabel("")
             axes[1, i].set_ylabel("")
-    fig.suptitle("Force/position control of two arms: the four gain regimes of the paper", fontsize="large")
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), frameon=False)
+    fig.suptitle("Force/position control of two arms: the four gain regimes of the paper (upper: forces; "
+                 "lower: leader motion in task space)", fontsize="large")
     return fig
 
 
