@@ -135,3 +135,19 @@ def test_an_internal_error_exits_1_without_a_traceback(tmp_path, root, monkeypat
     assert res.exit_code == 1
     assert "internal error: RuntimeError: simulated failure" in res.stderr
     assert "Traceback" not in res.stderr and not (tmp_path / "x").exists()
+
+
+def test_analyze_prints_constants_test_and_physics_and_the_summary_has_them(tmp_path, root):
+    res = invoke("analyze", root / "configs/disturbed_vanishing.yaml", "--runs", tmp_path)
+    assert res.exit_code == 0, res.output
+    for text in ("Lambda_2", "lambda_2 (from the run)", "holds", "Theorem 1", "finite_energy", "agree"):
+        assert text in res.stdout
+    summary = json.loads((tmp_path / "disturbed_vanishing" / "summary.json").read_text())
+    stab = summary["stability"]
+    for key in ("lambda_c", "lambda_g", "lambda_mc", "lambda_3", "Lambda_2", "lambda_2", "condition_holds",
+                "theorem", "predicted", "observed", "ultimate_bound"):
+        assert key in stab
+    assert stab["condition_holds"] and stab["theorem"] == 1 and stab["ultimate_bound"] is None
+    # the same analysis from the run folder, without simulating again
+    again = invoke("analyze", tmp_path / "disturbed_vanishing")
+    assert again.exit_code == 0 and f"{stab['lambda_2']:.4g}" in again.stdout

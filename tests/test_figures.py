@@ -17,6 +17,7 @@ from typer.testing import CliRunner
 from conftest import run_config
 from twoarm_mj import cli
 from twoarm_mj.figures import COMPARE_SIZE, DIVERGED_COLOUR, DPI, PAPER_FIGURES, SIZE, run_figure, save
+from twoarm_mj.analysis import evaluate
 from twoarm_mj.metrics import summarize
 from twoarm_mj.recording import write_recording
 
@@ -104,7 +105,7 @@ def _free_port() -> int:
 def test_view_web_serves_the_recording_on_localhost_and_prints_the_address(tmp_path):
     result = run_config("fig3_critical")
     rrd = tmp_path / "recording.rrd"
-    write_recording(result, summarize(result), rrd)
+    write_recording(result, evaluate(result), rrd)
     port = _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "twoarm_mj", "view", str(tmp_path), "--web", "--port", str(port)],
                             stdout=subprocess.PIPE, text=True)

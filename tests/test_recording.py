@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import run_config
+from twoarm_mj.analysis import evaluate
 from twoarm_mj.metrics import summarize
 from twoarm_mj.recording import SERIES, write_recording
 from twoarm_mj.recording_scene import ARROW_SCALE, scene_rows
@@ -34,7 +35,7 @@ def column(batches, name):
 def fig3_recording(tmp_path_factory):
     result = run_config("fig3_critical")
     path = tmp_path_factory.mktemp("rec") / "recording.rrd"
-    write_recording(result, summarize(result), path)
+    write_recording(result, evaluate(result), path)
     return result, path, read_entities(path)
 
 
@@ -75,7 +76,7 @@ def test_the_scene_moves_and_the_force_arrow_is_F_at_the_grasp_point(fig3_record
 def test_the_verdict_is_marked_where_the_run_diverged(tmp_path):
     result = run_config("fig5_small_gains")
     summary = summarize(result)
-    write_recording(result, summary, tmp_path / "r.rrd")
+    write_recording(result, evaluate(result), tmp_path / "r.rrd")
     entities = read_entities(tmp_path / "r.rrd")
     t, _ = column(entities["/force/verdict"], "Scalars:scalars")
     assert t.tolist() == [int(round(summary.diverged_at * 1e9))]

@@ -16,6 +16,8 @@ EXPECTED = {
     "fig3_critical": "converged",
     "fig4_underdamped": "converged",
     "fig5_small_gains": "diverged",
+    "disturbed_vanishing": "converged",
+    "disturbed_persistent": "converged",
 }
 
 

@@ -29,7 +29,7 @@ app = typer.Typer(
     help="Two planar arms carrying one object: the leader/follower force-position testbed in MuJoCo.",
 )
 err = Console(stderr=True, highlight=False)
-out = Console(highlight=False)
+out = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
 
 
 def _fail_input(problems: list[str]) -> None:
@@ -156,6 +156,76 @@ def view(
             open_viewer(rrd)
 
     _guard(body)
+
+
+@app.command()
+def analyze(
+    target: Path = typer.Argument(..., help="a config (.yaml) or a run folder"),
+    runs_dir: Path = typer.Option(Path("runs"), "--runs", help="where a config's run is reused or written"),
+    sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key of the config (repeatable)"),
+) -> None:
+    """The stability test of Section 5 for a run: constants, condition, prediction, physics."""
+
+    def body() -> None:
+        from twoarm_mj.analysis import evaluate
+        from twoarm_mj.lyapunov import gain_constants
+        from twoarm_mj.rundir import read_run, run_or_reuse
+        from twoarm_mj.runner import RunResult
+
+        if target.is_dir():
+            stored = read_run(target)
+        else:
+            cfg = load_config(target, sets or [])
+            C = [*cfg.leader.kd, *cfg.follower.kd]
+            G = [*cfg.leader.kp, *cfg.follower.kp]
+            _print_constants(gain_constants(C, G))  # from the gains alone, before any simulation
+            stored, reused = run_or_reuse(cfg, runs_dir / target.stem)
+            out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
+        stab = stored.summary.stability
+        if stab is None:  # a run folder from before the analysis existed
+            result = RunResult(stored.config, stored.trace, None, stored.summary.wall_time)
+            stab = evaluate(result).stability.to_dict()
+        if target.is_dir():
+            from twoarm_mj.lyapunov import GainConstants
+
+            _print_constants(GainConstants(**{k: stab[k] for k in GainConstants.__dataclass_fields__}))
+        _print_stability(stab)
+
+    _guard(body)
+
+
+def _print_constants(k) -> None:
+    table = Table(title="gains only (no simulation needed)", show_header=False, box=None, title_justify="left")
+    table.add_column(style="bold")
+    table.add_column()
+    table.add_row("lambda_c, lambda_mc", f"{k.lambda_c:.4g}, {k.lambda_mc:.4g}  (min, max eig C = diag(K_db, K_df))")
+    table.add_row("lambda_g", f"{k.lambda_g:.4g}  (min eig G = diag(K_pb, K_pf))")
+    table.add_row("lambda_3", f"{k.lambda_3:.4g}  (max(2, lambda_mc))")
+    table.add_row("Lambda_2", f"{k.Lambda_2:.4g}  (1/2 min(lambda_g, 1) lambda_c / lambda_3)")
+    table.add_row("alpha_1, alpha_2", f"{k.alpha_1:.4g}, {k.alpha_2:.4g}  (1/2 min, max eig P, Eq. 29)")
+    out.print(table)
+
+
+def _print_stability(s: dict) -> None:
+    table = Table(title="the test, and what the physics did", show_header=False, box=None, title_justify="left")
+    table.add_column(style="bold")
+    table.add_column()
+    table.add_row("lambda_2 (from the run)", f"{s['lambda_2']:.4g}  (max ||Q - Q(t,0,0)|| / (||X|| + ||Y||))")
+    holds = "[green]holds[/]" if s["condition_holds"] else "[red]fails[/]"
+    table.add_row("condition lambda_2 < Lambda_2", f"{holds}  ({s['lambda_2']:.4g} vs {s['Lambda_2']:.4g})")
+    table.add_row("disturbance", Text(f"{s['disturbance']}  (||Q(t,0,0)||: energy {s['q0_energy']:.4g}, "
+                                      f"max {s['q0_max']:.4g})"))
+    table.add_row("theorem", f"{s['theorem']} ({'finite energy' if s['theorem'] == 1 else 'persistent, bounded'})")
+    table.add_row("predicted", Text(s["predicted"]))
+    if s["ultimate_bound"] is not None:
+        table.add_row("ultimate bound on ||z||", f"{s['ultimate_bound']:.4g}")
+    table.add_row("observed", s["observed"])
+    table.add_row("||z||: start, end", f"{s['z_initial']:.4g}, {s['z_final']:.4g}")
+    table.add_row("||z||: max, last 20 %", f"{s['z_tail_max']:.4g}")
+    table.add_row("V: start, end", f"{s['V_initial']:.4g}, {s['V_final']:.4g}")
+    agrees = {True: "[green]yes[/]", False: "[red]NO[/]", None: "nothing to check: no prediction"}
+    table.add_row("theory and physics agree", agrees[s["agrees"]])
+    out.print(table)
 
 
 @app.command()

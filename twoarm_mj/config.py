@@ -16,13 +16,16 @@ from __future__ import annotations
 import difflib
 import enum
 import math
+import typing
 from pathlib import Path
 from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic import BaseModel, BeforeValidator, Field, ValidationError, ValidationInfo, field_validator
 
+from twoarm_mj.disturbance import DisturbanceConfig
 from twoarm_mj.errors import ConfigError
+from twoarm_mj.fields import Gain3, Num, Pos, StrictModel, Vec3, exactly_three
 
 __all__ = [
     "Config", "SimConfig", "LeaderConfig", "FollowerConfig", "TaskConfig", "SceneConfig",
@@ -31,39 +34,7 @@ __all__ = [
 ]
 
 
-def _broadcast3(value: Any) -> Any:
-    """A scalar gain means the same gain on all three axes."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return (value, value, value)
-    return value
-
-
-def _no_bool(value: Any) -> Any:
-    """YAML's ``yes``/``true`` are not numbers here, although pydantic would take them as 1."""
-    if isinstance(value, bool):
-        raise ValueError("a number is required, not a boolean")
-    if isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value):
-        raise ValueError("numbers are required, not booleans")
-    return value
-
-
-def _three(value: Any) -> Any:
-    """Vectors are (x, y, phi) or per-joint triples: exactly three numbers."""
-    value = _no_bool(value)
-    if isinstance(value, (list, tuple)) and len(value) != 3:
-        raise ValueError(f"expected 3 values, got {len(value)}")
-    return value
-
-
-Num = Annotated[float, BeforeValidator(_no_bool), Field(allow_inf_nan=False)]
-Pos = Annotated[float, BeforeValidator(_no_bool), Field(gt=0, allow_inf_nan=False)]
-NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-Gain3 = Annotated[tuple[NonNeg, NonNeg, NonNeg], BeforeValidator(_three), BeforeValidator(_broadcast3)]
-Vec3 = Annotated[tuple[Num, Num, Num], BeforeValidator(_three)]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, use_enum_values=False)
+_Model = StrictModel
 
 
 class Law(str, enum.Enum):
@@ -138,7 +109,7 @@ _TABLE1 = (LinkConfig(length=1.0, mass=2.0, inertia=0.2), LinkConfig(length=1.0,
 
 
 class SceneConfig(_Model):
-    links: Annotated[tuple[LinkConfig, LinkConfig, LinkConfig], BeforeValidator(_three)] = Field(
+    links: Annotated[tuple[LinkConfig, LinkConfig, LinkConfig], BeforeValidator(exactly_three)] = Field(
         _TABLE1, description="the three links of each arm, Table 1 (both arms alike)")
     object: ObjectConfig = Field(ObjectConfig(), description="the carried object, Table 1 row Le")
     gripper_stiffness: Vec3 = Field(
@@ -163,6 +134,7 @@ class Config(_Model):
     follower: FollowerConfig = FollowerConfig()
     task: TaskConfig = TaskConfig()
     scene: SceneConfig = SceneConfig()
+    disturbance: DisturbanceConfig = DisturbanceConfig()
 
     def to_yaml(self) -> str:
         """The fully resolved config, loadable again by :func:`load_config`."""
@@ -277,15 +249,22 @@ def _describe(exc: ValidationError) -> list[str]:
     """One line per problem: field, value got, what is allowed (per-item errors merged)."""
     lines: list[str] = []
     for err in exc.errors():
-        loc = [str(p) for p in err["loc"]]
+        raw = [str(p) for p in err["loc"]]
+        # pydantic puts a union member's tag in the path: disturbance.leader.0.decay.tau
+        loc = [p for i, p in enumerate(raw) if not (i and raw[i - 1].isdigit() and p in _TAGS)]
         if err["type"] == "extra_forbidden":
-            allowed = _keys_at(loc[:-1])
+            allowed = _keys_at(raw[:-1])
             hint = difflib.get_close_matches(loc[-1], allowed, n=1)
             lines.append(f"{'.'.join(loc)}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
                          + f"; allowed here: {', '.join(allowed)}")
             continue
-        if loc and loc[-1].isdigit() and err["type"] != "model_type":  # item of a vector: name the vector
-            loc = loc[:-1]
+        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
+            got = err["input"].get("kind") if isinstance(err["input"], dict) else None
+            lines.append(f"{'.'.join(loc)}.kind: " + (f"got {got!r}; " if got is not None else "missing; ")
+                         + f"must be one of {', '.join(sorted(_TAGS))}")
+            continue
+        if loc and loc[-1].isdigit() and err["type"] != "model_type":
+            loc = loc[:-1]  # an item of a vector: name the vector
         field = ".".join(loc) or "config"
         msg = err["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
         if err["type"] == "missing":
@@ -301,19 +280,35 @@ def _describe(exc: ValidationError) -> list[str]:
     return lines
 
 
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """The config models an annotation can hold: unwraps Annotated, tuples and unions."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _models_in(arg)]
+
+
 def _keys_at(loc: list[str]) -> list[str]:
-    model: Any = Config
+    """The keys allowed at a location; a union member is picked by its ``kind`` tag in loc."""
+    models: list[type[BaseModel]] = [Config]
     for part in loc:
-        if part.isdigit():
+        tagged = [m for m in models if _tag(m) == part]
+        if part.isdigit() or tagged:
+            models = tagged or models
             continue
-        field = model.model_fields.get(part)
-        if field is None:
+        fields = [m.model_fields[part] for m in models if part in m.model_fields]
+        if not fields:
             return []
-        ann = field.annotation
-        if hasattr(ann, "__args__") and ann.__args__:  # tuple[LinkConfig, ...]
-            ann = ann.__args__[0]
-        model = ann
-    return list(getattr(model, "model_fields", {}))
+        models = _models_in(fields[0].annotation)
+    return list(models[0].model_fields) if len(models) == 1 else []
+
+
+def _tag(model: type[BaseModel]) -> str | None:
+    field = model.model_fields.get("kind")
+    args = typing.get_args(field.annotation) if field is not None else ()
+    return args[0] if len(args) == 1 else None
+
+
+_TAGS = frozenset(t for m in _models_in(DisturbanceConfig.model_fields["leader"].annotation) if (t := _tag(m)))
 
 
 def _short(value: Any) -> str:

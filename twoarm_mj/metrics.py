@@ -50,6 +50,7 @@ class Summary:
     final_tracking_error: float
     max_joint_error: float
     wall_time: float
+    stability: dict | None = None  # twoarm_mj.lyapunov.Stability, added by analysis.evaluate
 
     def to_dict(self) -> dict:
         return asdict(self)

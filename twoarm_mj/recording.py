@@ -8,7 +8,8 @@ a truncated ``recording.rrd``.
 
 Entities (every step): ``force/F`` (F_x, F_y, F_phi) and ``force/dF``; ``error/E`` and
 ``error/dE`` (joints 1-3); ``leader/pose`` and ``leader/pose_des`` (x, y, phi); ``torque/leader``
-and ``torque/follower``. Events: ``force/verdict`` marks |F| at the end of the run (or where it
+and ``torque/follower``; ``stability/V`` and ``stability/z`` (||z|| and the ultimate bound of
+Theorem 2 where it applies). Events: ``force/verdict`` marks |F| at the end of the run (or where it
 diverged) and ``events`` holds the verdict and reason as text. The 3-D scene is under
 ``scene/`` (:mod:`twoarm_mj.recording_scene`). The default blueprint opens like the paper's
 figures: force regulation on top, the leader's task-space motion below, the 3-D view beside.
@@ -26,6 +27,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from twoarm_mj.analysis import Evaluation
 from twoarm_mj.config import Config
 from twoarm_mj.metrics import Summary
 from twoarm_mj.recording_scene import log_scene
@@ -80,6 +82,7 @@ def blueprint(cfg: Config) -> rrb.Blueprint:
             rrb.TimeSeriesView(origin="/error", name="Joint error E, dE"),
             rrb.TimeSeriesView(origin="/torque", name="Torques [N m]"),
             rrb.TimeSeriesView(origin="/force", contents="/force/dF", name="dF/dt"),
+            rrb.TimeSeriesView(origin="/stability", name="Lyapunov V, ||z||"),
         ),
         row_shares=[2, 2, 1],
     )
@@ -91,8 +94,9 @@ def blueprint(cfg: Config) -> rrb.Blueprint:
     )
 
 
-def write_recording(result: RunResult, summary: Summary, path: str | Path) -> None:
-    """Write ``result`` to ``path`` (.rrd) atomically."""
+def write_recording(result: RunResult, evaluation: Evaluation, path: str | Path) -> None:
+    """Write ``result`` and its evaluation to ``path`` (.rrd) atomically."""
+    summary = evaluation.summary
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     cfg, tr = result.config, result.trace
@@ -114,11 +118,33 @@ def write_recording(result: RunResult, summary: Summary, path: str | Path) -> No
             rec.send_columns(entity, indexes=everything,
                              columns=rr.Scalars.columns(scalars=np.ascontiguousarray(tr[group])))
         _log_verdict(rec, summary, tr, times)
+        _log_stability(rec, evaluation, everything)
         log_scene(rec, result, indexes_for)
         rec.flush()
     finally:
         rec.disconnect()
     os.replace(tmp, path)
+
+
+@functools.lru_cache(maxsize=None)
+def _stability_styles(with_bound: bool) -> tuple[rr.SeriesLines, rr.SeriesLines]:
+    v = rr.SeriesLines(names=["V (Eq. 21)"], colors=[[120, 60, 170]])
+    names, colours = ["||z||"], [[30, 30, 30]]
+    if with_bound:
+        names.append("ultimate bound (Theorem 2)")
+        colours.append([220, 30, 30])
+    return v, rr.SeriesLines(names=names, colors=colours)
+
+
+def _log_stability(rec: rr.RecordingStream, evaluation: Evaluation, indexes) -> None:
+    """V(t), ||z(t)|| and, where Theorem 2 gives one, the ultimate bound on ||z||."""
+    bound = evaluation.stability.ultimate_bound
+    v_style, z_style = _stability_styles(bound is not None)
+    rec.log("stability/V", v_style, static=True)
+    rec.send_columns("stability/V", indexes=indexes, columns=rr.Scalars.columns(scalars=evaluation.V))
+    z = evaluation.z_norm if bound is None else np.column_stack([evaluation.z_norm, np.full(len(evaluation.z_norm), bound)])
+    rec.log("stability/z", z_style, static=True)
+    rec.send_columns("stability/z", indexes=indexes, columns=rr.Scalars.columns(scalars=z))
 
 
 def _log_verdict(rec: rr.RecordingStream, summary: Summary, tr, times: np.ndarray) -> None:

@@ -15,7 +15,8 @@ from pathlib import Path
 
 from twoarm_mj.config import Config, load_config
 from twoarm_mj.errors import ConfigError
-from twoarm_mj.metrics import Summary, summarize
+from twoarm_mj.analysis import evaluate
+from twoarm_mj.metrics import Summary
 from twoarm_mj.recording import write_recording
 from twoarm_mj.runner import RunResult, simulate
 from twoarm_mj.trace import Trace
@@ -47,12 +48,13 @@ def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plo
         shutil.rmtree(tmp)
     tmp.mkdir()
     try:
-        summary = summarize(result)
+        evaluation = evaluate(result)
+        summary = evaluation.summary
         result.trace.write_parquet(tmp / "trace.parquet")
         (tmp / "summary.json").write_text(json.dumps(_json_safe(summary.to_dict()), indent=2, allow_nan=False) + "\n")
         (tmp / "config.yaml").write_text(result.config.to_yaml())
         if recording:
-            write_recording(result, summary, tmp / "recording.rrd")
+            write_recording(result, evaluation, tmp / "recording.rrd")
         if plot:
             from twoarm_mj.figures import run_figure, save  # matplotlib only when asked
 
@@ -83,8 +85,14 @@ class StoredRun:
 def read_run(path: str | Path) -> StoredRun:
     """Read a run folder written by :func:`write_run`."""
     path = Path(path)
-    summary = Summary(**json.loads((path / "summary.json").read_text()))
-    return StoredRun(path, load_config(path / "config.yaml"), Trace.read_parquet(path / "trace.parquet"), summary)
+    try:
+        summary = Summary(**json.loads((path / "summary.json").read_text()))
+        return StoredRun(path, load_config(path / "config.yaml"), Trace.read_parquet(path / "trace.parquet"), summary)
+    except ConfigError:
+        raise
+    except (OSError, ValueError, TypeError) as exc:  # missing files, another version's columns
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError([f"run folder '{path}' cannot be read ({first}); run its config again"]) from None
 
 
 def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True) -> tuple[StoredRun, bool]:
@@ -98,7 +106,7 @@ def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True) -> tup
         stored = read_run(out)
         if stored.config == cfg and (not recording or (out / "recording.rrd").is_file()):
             return stored, True
-    except (OSError, ValueError, TypeError, ConfigError):
+    except ConfigError:
         pass  # missing, partial or from another version: simulate afresh
     write_run(simulate(cfg), out, recording=recording)
     return read_run(out), False

@@ -6,7 +6,8 @@ Each control step (every physics step, zero-order hold over it):
    and ``cdof_dot`` to the current state (after an RK4 ``mj_step`` they describe the last
    substep, not the new state);
 2. :class:`~twoarm_mj.dynamics.Terms` reads H, C, J, J', F, F' from mjData;
-3. the leader law (Eqs. 8-10) and the follower law (Eqs. 15-17) give the torques;
+3. the leader law (Eqs. 8-10) and the follower law (Eqs. 15-17) give the torques, to which
+   the configured disturbances D_b(t), D_a(t) are added (precomputed for all steps);
 4. the row is recorded and ``mj_step`` advances the physics.
 
 Divergence is never reset silently: the MJCF disables MuJoCo's auto-reset, and the run stops
@@ -28,6 +29,7 @@ import mujoco
 import numpy as np
 
 from twoarm_mj.config import Config
+from twoarm_mj.disturbance import disturbance_series
 from twoarm_mj.dynamics import Terms
 from twoarm_mj.follower import feedforward, follower_torque
 from twoarm_mj.kinematics import initial_state, leader_ik, leader_object_pose
@@ -57,12 +59,14 @@ class Divergence:
 
 @dataclass(frozen=True)
 class RunResult:
-    """A finished run: its config, trace, divergence (None if it ran to the end), wall time [s]."""
+    """A finished run: its config, trace, divergence (None if it ran to the end), wall time [s],
+    and the compiled plant it ran on (None for a run read back from its folder)."""
 
     config: Config
     trace: Trace
     divergence: Divergence | None
     wall_time: float
+    model: mujoco.MjModel | None = None
 
 
 class Simulation:
@@ -81,6 +85,8 @@ class Simulation:
         self.times = np.round(np.arange(self.steps) * cfg.sim.timestep, 12)  # k dt, no float fuzz
         q_goal = leader_ik(cfg.task.object_goal, cfg)
         self.q_des, self.qd_des, self.qdd_des = cubic(q_b0, q_goal, cfg.task.move_time, self.times)
+        self.dist_b = disturbance_series(cfg.disturbance, "leader", self.times)  # D_b(t), Eq. 8
+        self.dist_a = disturbance_series(cfg.disturbance, "follower", self.times)  # D_a(t), Eq. 16
         l1, l2 = cfg.scene.links[0].length, cfg.scene.links[1].length
         self.det_scale = 1.0 / (l1 * l2)
 
@@ -132,8 +138,8 @@ class Simulation:
             if reason:
                 divergence = Divergence(float(self.times[k]), k, _mujoco_reason(d, warn0) or reason)
                 break
-            d.ctrl[ix.ctrl_b] = tau_b
-            d.ctrl[ix.ctrl_a] = tau_a
+            d.ctrl[ix.ctrl_b] = tau_b + self.dist_b[k]
+            d.ctrl[ix.ctrl_a] = tau_a + self.dist_a[k]
             mujoco.mj_step(m, d)
             if progress is not None and done % every == 0:
                 progress(done, self.steps)
@@ -144,7 +150,9 @@ class Simulation:
             progress(self.steps if divergence is None else done, self.steps)
         rows = rows[:done]
         rows[:, col["leader_pose_des"]] = leader_object_pose(self.q_des[:done], cfg)
-        return RunResult(cfg, Trace(rows), divergence, wall)
+        rows[:, col["dist_leader"]] = self.dist_b[:done]
+        rows[:, col["dist_follower"]] = self.dist_a[:done]
+        return RunResult(cfg, Trace(rows), divergence, wall, self.model)
 
 
 def _warnings(d: mujoco.MjData) -> dict:

@@ -6,7 +6,9 @@ Columns (units): ``step``; ``time`` [s]; ``force_x, force_y, force_phi`` the sen
 ``leader_*_des`` its desired pose [m, m, rad]; ``tau_leader_1..3``, ``tau_follower_1..3``
 [N m]; joint states ``leader_q1..3``, ``leader_qd1..3``, ``follower_q1..3``,
 ``follower_qd1..3``; ``follower_det`` = det(J_a) / (l1 l2), the follower's distance from a
-singularity [-]. Row k holds the state at ``time`` and the torques applied from it for one step.
+singularity [-]; ``dist_leader_1..3``, ``dist_follower_1..3``, the input disturbances D_b, D_a
+[N m]. Row k holds the state at ``time`` and the torques held from it for one step; the
+actuators apply ``tau_* + dist_*``.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ _GROUPS = {
     "follower_q": _group("follower_q", "123"),
     "follower_qd": _group("follower_qd", "123"),
     "follower_det": ["follower_det"],
+    "dist_leader": _group("dist_leader_", "123"),
+    "dist_follower": _group("dist_follower_", "123"),
 }
 COLUMNS: list[str] = [name for names in _GROUPS.values() for name in names]
 
