@@ -82,3 +82,15 @@ def test_the_verdict_is_marked_where_the_run_diverged(tmp_path):
     assert t.tolist() == [int(round(summary.diverged_at * 1e9))]
     text = [b.column("TextLog:text").to_pylist() for b in entities["/events"]]
     assert "diverged" in str(text) and summary.reason[:30] in str(text)
+
+
+def test_the_recording_carries_V_and_z_and_the_bound_of_theorem_2(tmp_path):
+    result = run_config("disturbed_persistent")
+    ev = evaluate(result)
+    write_recording(result, ev, tmp_path / "r.rrd")
+    entities = read_entities(tmp_path / "r.rrd")
+    _, V = column(entities["/stability/V"], "Scalars:scalars")
+    np.testing.assert_array_equal(V.ravel(), ev.V)
+    _, z = column(entities["/stability/z"], "Scalars:scalars")
+    np.testing.assert_array_equal(z[:, 0], ev.z_norm)
+    assert ev.stability.ultimate_bound is not None and (z[:, 1] == ev.stability.ultimate_bound).all()
