@@ -16,9 +16,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from twoarm_mj.config import Config
 from twoarm_mj.runner import RunResult
 
-__all__ = ["Verdict", "Summary", "summarize", "settling_time", "FORCE_BAND_FRACTION", "POSITION_BAND"]
+__all__ = ["Verdict", "Summary", "summarize", "make_summary", "force_band", "settling_time", "FORCE_BAND_FRACTION",
+           "POSITION_BAND"]
 
 FORCE_BAND_FRACTION = 0.02
 POSITION_BAND = 1e-3  # [m]
@@ -65,47 +67,51 @@ def settling_time(values: np.ndarray, band: float, times: np.ndarray) -> float |
     return None if last == len(values) - 1 else float(times[last + 1])
 
 
+def force_band(cfg: Config) -> float:
+    """2 % of the largest initial force component (of 1 N when F0 = 0) [N]."""
+    f0 = float(np.max(np.abs(cfg.task.initial_force)))
+    return FORCE_BAND_FRACTION * (f0 if f0 > 0 else 1.0)
+
+
 def summarize(result: RunResult) -> Summary:
     """Summary of a finished or stopped run."""
     cfg, tr = result.config, result.trace
     times = tr["time"]
-    f0 = float(np.max(np.abs(cfg.task.initial_force)))
-    force_band = FORCE_BAND_FRACTION * (f0 if f0 > 0 else 1.0)
+    band = force_band(cfg)
     force = np.linalg.norm(tr["force"], axis=1)
     pos_err = np.linalg.norm(tr["leader_pose"][:, :2] - tr["leader_pose_des"][:, :2], axis=1)
-    t_force = settling_time(force, force_band, times)
-    t_pos = settling_time(pos_err, POSITION_BAND, times)
-    div = result.divergence
-    if div is not None:
-        verdict, reason = Verdict.DIVERGED, div.reason
+    return make_summary(
+        cfg, steps=len(tr), divergence=result.divergence,
+        t_force=settling_time(force, band, times), t_pos=settling_time(pos_err, POSITION_BAND, times),
+        max_force=_finite_max(force), final_force=float(force[-1]),
+        max_tracking=_finite_max(pos_err), final_tracking=float(pos_err[-1]),
+        max_joint=_finite_max(np.abs(tr["error"]).max(axis=1)), wall_time=result.wall_time)
+
+
+def make_summary(cfg: Config, *, steps: int, divergence, t_force, t_pos, max_force: float, final_force: float,
+                 max_tracking: float, final_tracking: float, max_joint: float, wall_time: float) -> Summary:
+    """The verdict and its reason from a run's aggregates (shared with the batched runner)."""
+    band = force_band(cfg)
+    if divergence is not None:
+        verdict, reason = Verdict.DIVERGED, divergence.reason
     elif t_force is not None and t_pos is not None:
         verdict = Verdict.CONVERGED
-        reason = f"|F| within {force_band:.3g} N after {t_force:.4g} s, position within 1 mm after {t_pos:.4g} s"
+        reason = f"|F| within {band:.3g} N after {t_force:.4g} s, position within 1 mm after {t_pos:.4g} s"
     else:
         verdict = Verdict.BOUNDED
         parts = []
         if t_force is None:
-            parts.append(f"|F| = {force[-1]:.3g} N outside the {force_band:.3g} N band at the end")
+            parts.append(f"|F| = {final_force:.3g} N outside the {band:.3g} N band at the end")
         if t_pos is None:
-            parts.append(f"position error {pos_err[-1] * 1e3:.3g} mm outside the 1 mm band at the end")
+            parts.append(f"position error {final_tracking * 1e3:.3g} mm outside the 1 mm band at the end")
         reason = "; ".join(parts)
     return Summary(
-        verdict=verdict.value,
-        diverged_at=None if div is None else float(div.time),
-        reason=reason,
-        steps=len(tr),
-        simulated_time=float(len(tr) * cfg.sim.timestep),
-        law=cfg.follower.law.value,
-        force_band=force_band,
-        position_band=POSITION_BAND,
-        max_force_norm=_finite_max(force),
-        final_force_norm=float(force[-1]),
-        settling_time_force=t_force,
-        settling_time_position=t_pos,
-        max_tracking_error=_finite_max(pos_err),
-        final_tracking_error=float(pos_err[-1]),
-        max_joint_error=_finite_max(np.abs(tr["error"]).max(axis=1)),
-        wall_time=result.wall_time,
+        verdict=verdict.value, diverged_at=None if divergence is None else float(divergence.time),
+        reason=reason, steps=steps, simulated_time=float(steps * cfg.sim.timestep),
+        law=cfg.follower.law.value, force_band=band, position_band=POSITION_BAND,
+        max_force_norm=max_force, final_force_norm=final_force, settling_time_force=t_force,
+        settling_time_position=t_pos, max_tracking_error=max_tracking, final_tracking_error=final_tracking,
+        max_joint_error=max_joint, wall_time=wall_time,
     )
 
 

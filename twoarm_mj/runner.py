@@ -171,23 +171,41 @@ def _mujoco_reason(d: mujoco.MjData, warn0: dict) -> str | None:
     return None
 
 
+NON_FINITE, VELOCITY, FORCE, NEAR_SINGULAR, CROSSED, BAD_TORQUE = range(1, 7)  # divergence codes
+
+
+def divergence_reason(code: int, value: float, vmax: float, fmax: float, det_tol: float) -> str:
+    """The text of a divergence code, shared by the single-run and the batched runner."""
+    if code == NON_FINITE:
+        return "non-finite state (NaN or Inf in joint positions or velocities)"
+    if code == VELOCITY:
+        return f"joint velocity {value:.4g} rad/s above sim.max_joint_velocity = {vmax:g}"
+    if code == FORCE:
+        return f"force component {value:.4g} above sim.max_force = {fmax:g}"
+    if code in (NEAR_SINGULAR, CROSSED):
+        what = "near-singular" if code == NEAR_SINGULAR else "crossed a singularity since the start"
+        return (f"follower Jacobian {what}: det(J_a)/(l1 l2) = {value:.3g} (tolerance "
+                f"sim.singular_tolerance = {det_tol:g})")
+    if code == BAD_TORQUE:
+        return "non-finite torque (singular matrix in a control law)"
+    raise ValueError(f"unknown divergence code {code}")
+
+
 def _check(d: mujoco.MjData, F, tau_b, tau_a, det, det0, vmax, fmax, det_tol) -> str | None:
     """The reason the state at the start of this step counts as diverged, or None."""
+    code, value = 0, 0.0
     vel = np.abs(d.qvel).max()
-    if not (vel <= vmax and math.isfinite(d.qpos.sum())):  # NaN fails every comparison
-        if math.isfinite(vel) and math.isfinite(d.qpos.sum()):
-            return f"joint velocity {vel:.4g} rad/s above sim.max_joint_velocity = {vmax:g}"
-        return "non-finite state (NaN or Inf in joint positions or velocities)"
     force = np.abs(F).max()
-    if not force <= fmax:
-        return f"force component {force:.4g} above sim.max_force = {fmax:g}"
-    if abs(det) < det_tol or det * det0 < 0:
-        what = "near-singular" if abs(det) < det_tol else "crossed a singularity since the start"
-        return (f"follower Jacobian {what}: det(J_a)/(l1 l2) = {det:.3g} (tolerance "
-                f"sim.singular_tolerance = {det_tol:g})")
-    if not (math.isfinite(tau_b.sum()) and math.isfinite(tau_a.sum())):
-        return "non-finite torque (singular matrix in a control law)"
-    return None
+    if not (vel <= vmax and math.isfinite(d.qpos.sum())):  # NaN fails every comparison
+        finite = math.isfinite(vel) and math.isfinite(d.qpos.sum())
+        code, value = (VELOCITY, vel) if finite else (NON_FINITE, 0.0)
+    elif not force <= fmax:
+        code, value = FORCE, force
+    elif abs(det) < det_tol or det * det0 < 0:
+        code, value = (NEAR_SINGULAR if abs(det) < det_tol else CROSSED), det
+    elif not (math.isfinite(tau_b.sum()) and math.isfinite(tau_a.sum())):
+        code = BAD_TORQUE
+    return divergence_reason(code, value, vmax, fmax, det_tol) if code else None
 
 
 def simulate(cfg: Config, *, progress: Callable[[int, int], None] | None = None) -> RunResult:
