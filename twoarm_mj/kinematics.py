@@ -22,7 +22,7 @@ import numpy as np
 from twoarm_mj.config import BaseConfig, Config
 from twoarm_mj.errors import ConfigError
 
-__all__ = ["phi_offset", "leader_object_pose", "grasp_pose", "follower_end_pose", "leader_ik",
+__all__ = ["tip_along", "phi_offset", "leader_object_pose", "grasp_pose", "follower_end_pose", "leader_ik",
            "follower_ik", "initial_state", "check_reachable", "Unreachable"]
 
 
@@ -51,12 +51,23 @@ def phi_offset(cfg: Config) -> float:
 def _tip(q: np.ndarray, lengths, base: BaseConfig) -> tuple[np.ndarray, np.ndarray]:
     """Tip of link 3 (..., 2) [m] and the heading of link 3 (...,) [rad] for joints q (..., 3)."""
     origin, yaw = _base(base)
+    return tip_along(q, lengths, origin, yaw)
+
+
+def tip_along(q: np.ndarray, lengths, origin, yaw) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_tip` with the geometry as arrays that broadcast against q's leading axes.
+
+    Args:
+        q: (..., 3) joints [rad].  lengths: three link lengths, each () or (...,) [m].
+        origin: (2,) or (..., 2) base position [m].  yaw: () or (...,) base heading [rad].
+    """
+    origin = np.asarray(origin)
     a1 = yaw + q[..., 0]
     a2 = a1 + q[..., 1]
     a3 = a2 + q[..., 2]
     l1, l2, l3 = lengths
-    x = origin[0] + l1 * np.cos(a1) + l2 * np.cos(a2) + l3 * np.cos(a3)
-    y = origin[1] + l1 * np.sin(a1) + l2 * np.sin(a2) + l3 * np.sin(a3)
+    x = origin[..., 0] + l1 * np.cos(a1) + l2 * np.cos(a2) + l3 * np.cos(a3)
+    y = origin[..., 1] + l1 * np.sin(a1) + l2 * np.sin(a2) + l3 * np.sin(a3)
     return np.stack([x, y], axis=-1), a3
 
 

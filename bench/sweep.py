@@ -1,0 +1,77 @@
+"""Batched sweep cost per simulation-step against a bare ``Batch.step``, and against single runs.
+
+    python bench/sweep.py [--nsim 1024] [--steps 400] [--threads 2]
+
+Prints two ratios from one process:
+- batched / bare: a BatchedRun step (terms from bound fields, both laws along the batch axis,
+  checks, per-point aggregates) over a bare ``Batch.step`` of the same models, batch size,
+  integrator and threads (target <= 1.3);
+- single / batched: the single-run path (``Simulation.run``) per point-step over the batched
+  one (target >= 10).
+The points are a gain grid around the paper's Fig. 3 scenario (all of them stable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from twoarm_mj.batched import BatchedRun
+from twoarm_mj.config import load_config
+from twoarm_mj.runner import Simulation
+
+
+def configs(nsim: int, steps: int):
+    dt = 0.0005
+    omegas = np.linspace(25, 45, nsim)
+    return [load_config(None, [f"sim.duration={steps * dt}", f"leader.kp={w * w}", f"follower.kp={w * w}",
+                               f"leader.kd={2 * w}", f"follower.kd={2 * w}"]) for w in omegas]
+
+
+def bare(run: BatchedRun, steps: int, threads: int) -> float:
+    b = mjbatch.Batch(run.model, nsim=run.batch.nsim, nthread=threads, persistent=True)
+    b.set_models(run.batch.models)
+    b.bind("qpos")[:] = run.batch.bind("qpos")
+    b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        b.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
+    return (time.perf_counter() - t0) / (steps * b.nsim)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--nsim", type=int, default=1024)
+    parser.add_argument("--steps", type=int, default=400)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    cfgs = configs(args.nsim, args.steps)
+    b_times, r_times = [], []
+    for _ in range(args.repeat):
+        run = BatchedRun(cfgs, nthread=args.threads)
+        b_times.append(bare(run, args.steps, args.threads))
+        t0 = time.perf_counter()
+        out = run.run()
+        r_times.append((time.perf_counter() - t0) / (args.steps * args.nsim))
+        assert all(s.steps == args.steps for s in out)
+    single = []
+    for cfg in cfgs[:: max(1, args.nsim // 8)][:8]:
+        sim = Simulation(cfg)
+        t0 = time.perf_counter()
+        sim.run()
+        single.append((time.perf_counter() - t0) / args.steps)
+    b, r, s = min(b_times), min(r_times), float(np.median(single))
+    print(f"{args.nsim} simulations, {args.steps} steps, {args.threads} threads, RK4 0.5 ms")
+    print(f"bare Batch.step        {b * 1e6:8.3f} us per simulation-step")
+    print(f"batched sweep          {r * 1e6:8.3f} us per simulation-step   ratio batched/bare {r / b:6.2f}")
+    print(f"single-run path        {s * 1e6:8.3f} us per simulation-step   ratio single/batched {s / r:6.1f}")
+    print(f"sweep throughput       {1 / (r * 6000):8.1f} points/s for 3-s runs (6000 steps)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,291 @@
+"""Many runs at once on ``mujoco.batch.Batch``: the same control laws along a batch axis.
+
+All points of a :class:`BatchedRun` share a model layout, timestep, step count, integrator
+and follower law; each simulation runs on its own compiled model (``set_models``), so masses,
+lengths, stiffness, bases and gravity may differ per point. Each control step:
+
+1. the batch's persistent simulations sit at the position and velocity stages of their
+   current state (``step(stage=mjSTAGE_VEL)``; the next step continues from them, so these
+   stages cost nothing extra);
+2. the terms of :mod:`twoarm_mj.dynamics` are read from bound fields along the batch axis:
+   the mass matrix from ``M`` (CSR), ``qfrc_bias``, site positions, tendon lengths, and the
+   Jacobians and their derivatives from ``cdof``, ``cdof_dot``, ``cvel`` and ``subtree_com``
+   (the formulas of ``mj_jac`` and ``mj_jacDot``; a test checks them against ``mj_jacSite``
+   and ``mj_jacDot``);
+3. :mod:`twoarm_mj.leader` and :mod:`twoarm_mj.follower` give the torques, unchanged;
+4. per-point aggregates (peaks, last time outside each settling band, divergence) are
+   updated in place: memory is O(points), never O(points x steps).
+
+A point's summary equals the single run's to about 1e-12, not bit for bit: the Jacobians
+come from cdof rather than ``mj_jacSite``, and H_b*^-1 J_g^T F from LAPACK rather than
+MuJoCo's factorisation, which rounds differently.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from typing import Callable, Sequence
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from twoarm_mj.config import Config
+from twoarm_mj.disturbance import disturbance_series
+from twoarm_mj.follower import feedforward, follower_torque
+from twoarm_mj.kinematics import initial_state, leader_ik, tip_along
+from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
+from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary
+from twoarm_mj.runner import (_BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, NEAR_SINGULAR, NON_FINITE, VELOCITY,
+                              Divergence, divergence_reason)
+from twoarm_mj.scene import SceneIndex, build_model
+from twoarm_mj.trajectory import cubic
+
+__all__ = ["BatchedRun", "layout_key", "planar_jacobians"]
+
+_WINDOW = 500  # steps of disturbance signals generated at a time (O(points x window) memory)
+
+
+def layout_key(cfg: Config) -> tuple:
+    """Points with equal keys can share one Batch."""
+    steps = max(1, int(round(cfg.sim.duration / cfg.sim.timestep)))
+    return (cfg.sim.timestep, steps, cfg.sim.integrator.value, cfg.follower.law.value)
+
+
+def _cross_xy(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and y of a x b, for a (..., k, 3) and b (..., 3) broadcast over k."""
+    b = b[..., None, :]
+    return a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+
+
+def planar_jacobians(cdof, cdof_dot, point, com, pvel_lin):
+    """(J, J') of a point, planar rows (x, y, phi), from the point's dofs' cdof and cdof_dot.
+
+    Args:
+        cdof, cdof_dot: (n, k, 6) motion axes [ang; lin] of the k dofs moving the point, and
+            their time derivatives, about the root's subtree CoM ``com``.
+        point: (n, 3) the point in world coordinates.  com: (n, 3) the root's subtree CoM.
+        pvel_lin: (n, 3) the point's linear velocity.
+
+    Returns:
+        J, Jd: (n, 3, k), as mj_jac / mj_jacDot with rows x, y of jacp and z of jacr.
+    """
+    offset = point - com
+    ang, lin = cdof[..., :3], cdof[..., 3:]
+    cx, cy = _cross_xy(ang, offset)
+    J = np.stack([lin[..., 0] + cx, lin[..., 1] + cy, ang[..., 2]], axis=1)
+    d_ang, d_lin = cdof_dot[..., :3], cdof_dot[..., 3:]
+    ox, oy = _cross_xy(d_ang, offset)  # the motion axes turn
+    vx, vy = _cross_xy(ang, pvel_lin)  # the point moves
+    Jd = np.stack([d_lin[..., 0] + ox + vx, d_lin[..., 1] + oy + vy, d_ang[..., 2]], axis=1)
+    return J, Jd
+
+
+def _point_velocity(cvel: np.ndarray, point: np.ndarray, com: np.ndarray) -> np.ndarray:
+    """Linear velocity of a point of a body with com-based velocity cvel (n, 6)."""
+    w, v = cvel[:, :3], cvel[:, 3:]
+    r = point - com
+    return v + np.stack([w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1], w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2],
+                         w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]], axis=1)
+
+
+def _mujoco_warning(warning: np.ndarray, warn0: np.ndarray) -> str | None:
+    """The single run's text for MuJoCo's warning counters (mjNWARNING, [lastinfo, number])."""
+    for w, what in _BAD_WARNINGS.items():
+        if warning[w, 1] > warn0[w]:
+            return f"MuJoCo warning: {what} at dof {warning[w, 0]}"
+    return None
+
+
+class BatchedRun:
+    """The points of one layout (see :func:`layout_key`) as one persistent Batch.
+
+    Args:
+        configs: the points' configs, all with the same :func:`layout_key`.
+        nthread: the batch's threads (0: all CPUs).
+    """
+
+    def __init__(self, configs: Sequence[Config], *, nthread: int = 0):
+        if not configs:
+            raise ValueError("a batch needs at least one config")
+        keys = {layout_key(c) for c in configs}
+        if len(keys) != 1:
+            raise ValueError(f"configs of one batch must share timestep, steps, integrator and law, got {keys}")
+        self.configs = list(configs)
+        cfg0 = self.configs[0]
+        self.steps = layout_key(cfg0)[1]
+        self.law = cfg0.follower.law
+        models = [build_model(c) for c in self.configs]
+        self.model = models[0]
+        self.index = SceneIndex.of(self.model)
+        n = len(models)
+        self.batch = mjbatch.Batch(self.model, nsim=n, nthread=nthread, persistent=True)
+        self.batch.set_models(models)
+        self.times = np.round(np.arange(self.steps) * cfg0.sim.timestep, 12)
+        stack = lambda f: np.array([f(c) for c in self.configs], dtype=float)  # noqa: E731
+        starts = [initial_state(c) for c in self.configs]
+        self.q_b0 = np.array([s[0] for s in starts])
+        self.q_goal = np.array([leader_ik(c.task.object_goal, c) for c in self.configs])
+        ix = self.index
+        qpos, qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
+        qpos[:, ix.qpos_b], qpos[:, ix.qpos_a] = self.q_b0, np.array([s[1] for s in starts])
+        qvel[:] = 0.0
+        self.move_time = stack(lambda c: c.task.move_time)
+        self.kpb, self.kdb = stack(lambda c: c.leader.kp), stack(lambda c: c.leader.kd)
+        self.kpf, self.kdf = stack(lambda c: c.follower.kp), stack(lambda c: c.follower.kd)
+        self.kpp = stack(lambda c: c.scene.gripper_stiffness)
+        self.rest_phi = np.array([m.tendon_lengthspring[ix.tendon_phi][0] for m in models])
+        self.yaw_b = stack(lambda c: math.radians(c.scene.leader_base.yaw_deg))
+        self.det_scale = stack(lambda c: 1.0 / (c.scene.links[0].length * c.scene.links[1].length))
+        self.vmax = stack(lambda c: c.sim.max_joint_velocity)
+        self.fmax = stack(lambda c: c.sim.max_force)
+        self.det_tol = stack(lambda c: c.sim.singular_tolerance)
+        self.band = stack(force_band)
+        self.lengths = tuple(stack(lambda c, i=i: c.scene.links[i].length) for i in range(3))
+        self.origin_b = stack(lambda c: (c.scene.leader_base.x, c.scene.leader_base.y))
+        self.half_object = stack(lambda c: c.scene.object.length / 2)
+        self.disturbed = any(c.disturbance.leader or c.disturbance.follower for c in self.configs)
+
+    def _disturbances(self, k0: int) -> tuple[np.ndarray, np.ndarray]:
+        """D_b, D_a (n, window, 3) for steps k0 .. k0 + window, from the single run's function."""
+        t = self.times[k0:k0 + _WINDOW]
+        d_b = np.stack([disturbance_series(c.disturbance, "leader", t) for c in self.configs])
+        d_a = np.stack([disturbance_series(c.disturbance, "follower", t) for c in self.configs])
+        return d_b, d_a
+
+    def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 500) -> list[Summary]:
+        """Run every point to its end or its divergence; one Summary per point, in order."""
+        b, ix, m = self.batch, self.index, self.model
+        n, nv = b.nsim, m.nv
+        ctrl = b.bind("ctrl")
+        qpos, qvel = b.bind("qpos"), b.bind("qvel")
+        M, bias = b.bind("M"), b.bind("qfrc_bias")
+        cdof, cdof_dot, cvel = b.bind("cdof"), b.bind("cdof_dot"), b.bind("cvel")
+        com, site, ten = b.bind("subtree_com"), b.bind("site_xpos"), b.bind("ten_length")
+        rows = np.concatenate([np.repeat(np.arange(nv), m.M_rownnz)])
+        cols = m.M_colind
+        H = np.zeros((n, nv, nv))
+        dof_b, dof_a = ix.dof_b, ix.dof_a
+        root_b = m.body_rootid[ix.body_grasp]
+        root_a = m.body_rootid[ix.body_ee_a]
+        alive = np.ones(n, bool)
+        done = np.zeros(n, np.int64)  # rows recorded per point
+        code = np.zeros(n, np.int64)
+        code_value = np.zeros(n)
+        det0 = None
+        max_f, max_track, max_joint = np.full(n, -np.inf), np.full(n, -np.inf), np.full(n, -np.inf)
+        last_f = np.full(n, -1)
+        last_p = np.full(n, -1)
+        final_f, final_track = np.zeros(n), np.zeros(n)
+        warn0 = b.warning[:, :, 1].copy()  # [lastinfo, number] per warning
+        b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+        start = _time.perf_counter()
+        for k in range(self.steps):
+            if k % _WINDOW == 0:
+                d_b_win, d_a_win = self._disturbances(k) if self.disturbed else (None, None)
+            t = self.times[k]
+            H[:, rows, cols] = M
+            H[:, cols, rows] = M
+            H_b, H_a = H[:, dof_b, dof_b], H[:, dof_a, dof_a]
+            q_b, q_a, qd_b, qd_a = qpos[:, ix.qpos_b], qpos[:, ix.qpos_a], qvel[:, dof_b], qvel[:, dof_a]
+            p_a, p_g, p_o = site[:, ix.site_ee_a], site[:, ix.site_grasp], site[:, ix.site_object]
+            c_b, c_a = com[:, root_b], com[:, root_a]
+            J_g, Jd_g = planar_jacobians(cdof[:, dof_b], cdof_dot[:, dof_b], p_g, c_b,
+                                         _point_velocity(cvel[:, ix.body_grasp], p_g, c_b))
+            J_a, Jd_a = planar_jacobians(cdof[:, dof_a], cdof_dot[:, dof_a], p_a, c_a,
+                                         _point_velocity(cvel[:, ix.body_ee_a], p_a, c_a))
+            F = np.empty((n, 3))
+            F[:, :2] = self.kpp[:, :2] * (p_a[:, :2] - p_g[:, :2])
+            F[:, 2] = self.kpp[:, 2] * (ten[:, ix.tendon_phi] - self.rest_phi)
+            Fd = self.kpp * ((J_a @ qd_a[..., None])[..., 0] - (J_g @ qd_b[..., None])[..., 0])
+            q_d, qd_d, qdd_d = cubic(self.q_b0, self.q_goal, self.move_time, np.full(n, t))
+            e, e_dot = q_b - q_d, qd_b - qd_d
+            u_b = leader_acceleration(e, e_dot, qdd_d, self.kpb, self.kdb)
+            tau_b = leader_torque(H_b, bias[:, dof_b], u_b)
+            det = np.linalg.det(J_a) * self.det_scale
+            if det0 is None:
+                det0 = det.copy()
+            react = reaction_acceleration(H_b, J_g, F)
+            a_ff = feedforward(self.law, react, J_g, Jd_g, u_b, qd_b)
+            with np.errstate(all="ignore"):
+                tau_a = follower_torque(H_a, bias[:, dof_a], J_a, Jd_a, qd_a, F, Fd, a_ff, self.kpp, self.kpf,
+                                        self.kdf)
+            # aggregates of row k for the points still running
+            f_norm = np.linalg.norm(F, axis=1)
+            tip, a3 = tip_along(q_d, self.lengths, self.origin_b, self.yaw_b)  # desired object centre
+            x_des = tip + self.half_object[:, None] * np.stack([np.cos(a3), np.sin(a3)], axis=-1)
+            track = np.linalg.norm(p_o[:, :2] - x_des, axis=1)
+            a = alive
+            max_f[a] = np.fmax(max_f[a], f_norm[a])
+            max_track[a] = np.fmax(max_track[a], track[a])
+            max_joint[a] = np.fmax(max_joint[a], np.abs(e[a]).max(axis=1))
+            last_f[a & ~(f_norm <= self.band)] = k
+            last_p[a & ~(track <= POSITION_BAND)] = k
+            final_f[a], final_track[a] = f_norm[a], track[a]
+            done[a] = k + 1
+            new = self._check(qpos, qvel, F, tau_b, tau_a, det, det0, code, code_value) & a
+            alive = a & ~new
+            if not alive.any():
+                break
+            if self.disturbed:
+                w = k % _WINDOW
+                tau_b = tau_b + d_b_win[:, w]
+                tau_a = tau_a + d_a_win[:, w]
+            ctrl[:, ix.ctrl_b] = tau_b
+            ctrl[:, ix.ctrl_a] = tau_a
+            b.step(ids=None if alive.all() else np.flatnonzero(alive), stage=mujoco.mjtStage.mjSTAGE_VEL)
+            if progress is not None and (k + 1) % every == 0:
+                progress(k + 1, self.steps)
+        wall = _time.perf_counter() - start
+        if progress is not None:
+            progress(self.steps, self.steps)
+        warned = [_mujoco_warning(b.warning[i], warn0[i]) for i in range(n)]
+        return [self._summary(i, done[i], code[i], code_value[i], warned[i], max_f[i], final_f[i], last_f[i],
+                              last_p[i], max_track[i], final_track[i], max_joint[i], wall / n)
+                for i in range(n)]
+
+    def _check(self, qpos, qvel, F, tau_b, tau_a, det, det0, code, value) -> np.ndarray:
+        """Mark points that diverge at this row (the single run's checks, in its order)."""
+        with np.errstate(invalid="ignore"):
+            vel = np.abs(qvel).max(axis=1)
+            force = np.abs(F).max(axis=1)
+            finite_q = np.isfinite(qpos.sum(axis=1))
+            bad_vel = ~((vel <= self.vmax) & finite_q)
+            nonfinite = bad_vel & ~(np.isfinite(vel) & finite_q)
+            bad_force = ~bad_vel & ~(force <= self.fmax)
+            near = np.abs(det) < self.det_tol
+            bad_det = ~bad_vel & ~bad_force & (near | (det * det0 < 0))
+            bad_tau = ~bad_vel & ~bad_force & ~bad_det & ~(np.isfinite(tau_b.sum(axis=1)) &
+                                                           np.isfinite(tau_a.sum(axis=1)))
+        fresh = code == 0
+        for mask, c, v in ((nonfinite, NON_FINITE, 0.0), (bad_vel & ~nonfinite, VELOCITY, vel),
+                           (bad_force, FORCE, force), (bad_det & near, NEAR_SINGULAR, det),
+                           (bad_det & ~near, CROSSED, det), (bad_tau, BAD_TORQUE, 0.0)):
+            sel = mask & fresh
+            code[sel] = c
+            value[sel] = v[sel] if isinstance(v, np.ndarray) else v
+        return (code != 0) & fresh
+
+    def _summary(self, i, done, code, value, warned, max_f, final_f, last_f, last_p, max_track, final_track,
+                 max_joint, wall) -> Summary:
+        cfg = self.configs[i]
+        times = self.times
+        divergence = None
+        if code:  # as the single run: MuJoCo's own account first, then the detector's
+            reason = warned or divergence_reason(int(code), float(value), cfg.sim.max_joint_velocity,
+                                                 cfg.sim.max_force, cfg.sim.singular_tolerance)
+            divergence = Divergence(float(times[done - 1]), int(done - 1), reason)
+        elif warned:  # a warning on the very last step
+            divergence = Divergence(float(done * cfg.sim.timestep), int(done - 1), warned)
+
+        def settle(last):
+            if last < 0:
+                return float(times[0])
+            return None if last == done - 1 else float(times[last + 1])
+
+        finite = lambda x: float(x) if np.isfinite(x) else float("nan")  # noqa: E731
+        return make_summary(cfg, steps=int(done), divergence=divergence, t_force=settle(last_f),
+                            t_pos=settle(last_p), max_force=finite(max_f), final_force=float(final_f),
+                            max_tracking=finite(max_track), final_tracking=float(final_track),
+                            max_joint=finite(max_joint), wall_time=wall)
