@@ -229,6 +229,61 @@ def _print_stability(s: dict) -> None:
 
 
 @app.command()
+def sweep(
+    sweep_file: Path = typer.Argument(..., help="sweep YAML: a base config and its axes"),
+    out_dir: Optional[Path] = typer.Option(None, "--out", help="sweep folder [default: sweeps/<sweep stem>/]"),
+    engine: str = typer.Option("local", "--engine", help="local (this machine) or dask"),
+    address: Optional[str] = typer.Option(None, "--address", help="Dask scheduler tcp://HOST:PORT (default: a LocalCluster)"),
+    resume: bool = typer.Option(False, "--resume", help="continue an interrupted sweep in its folder"),
+) -> None:
+    """Run a sweep in batches; write results.parquet and map.png."""
+
+    def body() -> None:
+        from twoarm_mj.sweep import Sweep, local_engine
+        from twoarm_mj.sweep_map import write_map
+
+        if engine not in ("local", "dask"):
+            raise ConfigError([f"--engine: got {engine!r}; allowed: local, dask"])
+        if address is not None and engine != "dask":
+            raise ConfigError(["--address: only with --engine dask"])
+        target = out_dir if out_dir is not None else Path("sweeps") / sweep_file.stem
+        sw = Sweep(sweep_file, target)
+        sw.prepare(resume=resume)
+        todo = sum(len(sw.chunks[c]) for c in sw.pending())
+        if engine == "dask":
+            from twoarm_mj.distributed import dask_engine
+
+            run_engine = dask_engine(address)
+        else:
+            run_engine = local_engine()
+        t0 = time.perf_counter()
+        bar = Progress(TextColumn("sweep"), BarColumn(), TextColumn("{task.completed}/{task.total} points"),
+                       TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), console=err, transient=True)
+        task = bar.add_task("sweep", total=len(sw.points), completed=len(sw.points) - todo, rate="")
+        try:
+            with bar:
+                def advance(n: int) -> None:
+                    done = bar.tasks[0].completed + n - (len(sw.points) - todo)
+                    bar.update(task, advance=n, rate=f"{done / (time.perf_counter() - t0):.1f} points/s")
+
+                table = sw.run(run_engine, progress=advance)
+        except KeyboardInterrupt:
+            left = sum(len(sw.chunks[c]) for c in sw.pending())
+            typer.echo(f"interrupted: {len(sw.points) - left} of {len(sw.points)} points kept in {target}; "
+                       f"`twoarm-mj sweep {sweep_file} --out {target} --resume` continues", err=True)
+            raise typer.Exit(130) from None
+        wall = time.perf_counter() - t0
+        write_map(table, sw.keys, target / "map.png")
+        verdicts = table.column("verdict").to_pylist()
+        rate = f"{todo / wall:.1f} points/s" if todo else "nothing left to run"
+        out.print(f"{len(verdicts)} points ({', '.join(f'{verdicts.count(v)} {v}' for v in ('converged', 'bounded', 'diverged'))}); "
+                  f"{todo} run in {wall:.1f} s, {rate}", markup=False, highlight=False)
+        out.print(f"results: {target / 'results.parquet'}  map: {target / 'map.png'}", markup=False, highlight=False)
+
+    _guard(body)
+
+
+@app.command()
 def keys() -> None:
     """List every config key with its default and unit."""
     table = Table("key", "default", "meaning [unit]", box=None)

@@ -1,0 +1,151 @@
+"""Batched runs equal single runs; sweep grids, resume and the Dask engine."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import mujoco
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from twoarm_mj import cli
+from twoarm_mj.batched import BatchedRun, _point_velocity, planar_jacobians
+from twoarm_mj.config import load_config
+from twoarm_mj.metrics import summarize
+from twoarm_mj.runner import simulate
+from twoarm_mj.scene import SceneIndex, build_model
+from twoarm_mj.sweep import SweepSpec, expand_points, point_configs
+
+runner = CliRunner()
+
+
+def test_jacobians_from_cdof_equal_mj_jacsite_and_mj_jacdot():
+    model = build_model(load_config())
+    data = mujoco.MjData(model)
+    ix = SceneIndex.of(model)
+    rng = np.random.default_rng(5)
+    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    for _ in range(10):
+        data.qpos[:] = rng.uniform(-3, 3, model.nq)
+        data.qvel[:] = rng.uniform(-3, 3, model.nv)
+        mujoco.mj_forward(model, data)
+        for site, body, dofs in ((ix.site_grasp, ix.body_grasp, ix.dof_b), (ix.site_ee_a, ix.body_ee_a, ix.dof_a)):
+            p = data.site_xpos[site][None]
+            com = data.subtree_com[model.body_rootid[body]][None]
+            J, Jd = planar_jacobians(data.cdof[dofs][None], data.cdof_dot[dofs][None], p, com,
+                                     _point_velocity(data.cvel[body][None], p, com))
+            mujoco.mj_jacSite(model, data, jp, jr, site)
+            np.testing.assert_allclose(J[0], np.vstack([jp[:2], jr[2:]])[:, dofs], atol=1e-12)
+            mujoco.mj_jacDot(model, data, jp, jr, data.site_xpos[site], body)
+            np.testing.assert_allclose(Jd[0], np.vstack([jp[:2], jr[2:]])[:, dofs], atol=1e-12)
+
+
+HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, inertia: 2}, "
+         "{length: 0.5, mass: 10, inertia: 1}]", "scene.object.mass=5"]
+
+
+def test_a_batched_point_equals_its_single_run_to_1e_12():
+    """Not bit for bit: Jacobians from cdof and LAPACK solves round differently from
+    mj_jacSite and MuJoCo's factorisation; the summaries agree to about 1e-12."""
+    sets = [["follower.kd=12", "leader.kd=12"], [], ["follower.kp=100", "follower.kd=20"],  # fig4, fig3, diverging
+            HEAVY, ["disturbance.follower=[{kind: noise, amplitude: 2, hold: 0.01}]",
+                    "disturbance.leader=[{kind: decay, amplitude: [5, 2, 1], tau: 0.1, start: 0.2}]"],
+            ["scene.follower_base.x=3.1", "scene.gripper_stiffness=[150, 150, 60]", "task.move_time=0.6"]]
+    cfgs = [load_config(None, [*s, "sim.duration=0.8"]) for s in sets]
+    batched = BatchedRun(cfgs).run()
+    for cfg, b in zip(cfgs, batched):
+        s = summarize(simulate(cfg))
+        assert (b.verdict, b.steps, b.reason, b.settling_time_force, b.settling_time_position) == \
+            (s.verdict, s.steps, s.reason, s.settling_time_force, s.settling_time_position)
+        for name in ("max_force_norm", "final_force_norm", "max_tracking_error", "final_tracking_error",
+                     "max_joint_error"):
+            assert math.isclose(getattr(b, name), getattr(s, name), rel_tol=1e-9, abs_tol=1e-12), name
+    assert len({b.verdict for b in batched}) >= 2, "the points cover more than one regime"
+
+
+def test_grid_points_are_the_product_of_the_axes_in_order_and_reach_the_configs(tmp_path, root):
+    spec = SweepSpec(base=str(root / "configs/fig3_critical.yaml"), set=("sim.duration=0.1",),
+                     grid={"follower.kp": [100, 400, 900], "scene.object.mass": {"linspace": [0.5, 1.5, 3]},
+                           "leader.kd": [[10, 20, 30]]})
+    keys, points = expand_points(spec)
+    assert keys == ["follower.kp", "scene.object.mass", "leader.kd"] and len(points) == 9
+    assert points[0] == {"follower.kp": 100, "scene.object.mass": 0.5, "leader.kd": [10, 20, 30]}
+    assert points[1]["scene.object.mass"] == 1.0 and points[3]["follower.kp"] == 400
+    cfgs = point_configs(spec, tmp_path, points)
+    assert cfgs[4].follower.kp == (400.0,) * 3 and cfgs[4].scene.object.mass == 1.0
+    assert cfgs[8].leader.kd == (10.0, 20.0, 30.0) and cfgs[8].sim.duration == 0.1
+
+
+def test_random_points_are_seeded_and_inside_their_ranges(root):
+    spec = SweepSpec(base=str(root / "configs/fig3_critical.yaml"),
+                     random={"samples": 50, "seed": 3, "axes": {"follower.kp": {"uniform": [100, 900]},
+                                                                 "scene.object.mass": {"loguniform": [0.1, 10]}}})
+    _, a = expand_points(spec)
+    _, b = expand_points(spec)
+    _, c = expand_points(spec.model_copy(update={"random": spec.random.model_copy(update={"seed": 4})}))
+    assert a == b and a != c and len(a) == 50
+    kp = np.array([p["follower.kp"] for p in a])
+    mass = np.array([p["scene.object.mass"] for p in a])
+    assert (100 <= kp).all() and (kp <= 900).all() and (0.1 <= mass).all() and (mass <= 10).all()
+
+
+def _sweep_file(tmp_path, root, chunk=3):
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"), "set": ["sim.duration=0.3"],
+                                    "grid": {"follower.kp": [100, 900], "follower.kd": [20, 60, 120]},
+                                    "chunk": chunk}, sort_keys=False))
+    return path
+
+
+def _results(path):
+    return pq.read_table(path / "results.parquet").drop(["wall_time"])
+
+
+def test_sweep_writes_results_and_map_and_resume_runs_only_what_is_missing(tmp_path, root):
+    sweep = _sweep_file(tmp_path, root)
+    out = tmp_path / "out"
+    res = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    table = _results(out)
+    assert table.num_rows == 6 and table.column("point").to_pylist() == list(range(6))
+    assert table.column("follower.kp").to_pylist() == [100.0] * 3 + [900.0] * 3
+    assert set(table.column("verdict").to_pylist()) <= {"converged", "bounded", "diverged"}
+    assert (out / "map.png").stat().st_size > 10_000
+    # a second run into the same folder must not overwrite it
+    again = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(out)])
+    assert again.exit_code == 2 and "--resume" in again.stderr
+    # lose a chunk, as an interrupted sweep would, and resume
+    (out / "chunks" / "chunk-00001.parquet").unlink()
+    resumed = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(out), "--resume"])
+    assert resumed.exit_code == 0 and "3 run in" in resumed.stdout
+    assert _results(out).equals(table)
+
+
+def test_the_dask_engine_gives_the_local_engines_results(tmp_path, root):
+    pytest.importorskip("dask.distributed")
+    sweep = _sweep_file(tmp_path, root, chunk=2)
+    for engine in ("local", "dask"):
+        res = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(tmp_path / engine), "--engine", engine])
+        assert res.exit_code == 0, res.output
+    assert _results(tmp_path / "dask").equals(_results(tmp_path / "local"))
+
+
+@pytest.mark.parametrize("content,message", [
+    ({"base": "x.yaml", "grid": {"follower.kp": [1]}, "random": {"samples": 2, "axes": {}}}, "exactly one of grid or random"),
+    ({"base": "BASE", "grid": {"follower.kpp": [1, 2]}}, "follower.kpp: unknown key (did you mean 'kp'?)"),
+    ({"base": "BASE", "grid": {"follower.kp": [-1]}}, "point 0 ({'follower.kp': -1})"),
+    ({"base": "BASE", "gird": {"follower.kp": [1]}}, "gird: unknown key"),
+    ({"base": "BASE", "grid": {"follower.kp": {"linspace": [1, 2]}}}, "linspace needs [start, stop, count]"),
+])
+def test_bad_sweep_files_exit_2_with_the_problem(tmp_path, root, content, message):
+    content = json.loads(json.dumps(content).replace("BASE", str(root / "configs/fig3_critical.yaml")))
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(content))
+    res = runner.invoke(cli.app, ["sweep", str(path), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2, res.output
+    assert message in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "o").exists()

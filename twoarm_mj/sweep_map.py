@@ -1,0 +1,58 @@
+"""``map.png``: a sweep's stability map over its first two axes.
+
+Cells (a grid) or points (random samples) are coloured by the force settling time of the
+converged points; bounded points are grey, diverged ones red crosses. With one axis the map
+is a strip; with more than two, the points are projected onto the first two.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+from matplotlib.figure import Figure
+
+__all__ = ["write_map"]
+
+
+def _numeric(values) -> np.ndarray | None:
+    try:
+        return np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        return None
+
+
+def write_map(table: pa.Table, keys: list[str], path: str | Path) -> None:
+    """Draw the map of ``table`` (results.parquet) over ``keys[:2]`` into ``path``."""
+    verdict = np.asarray(table.column("verdict").to_pylist())
+    settle = np.asarray([np.nan if v is None else v for v in table.column("settling_time_force").to_pylist()])
+    x = _numeric(table.column(keys[0]).to_pylist())
+    y = _numeric(table.column(keys[1]).to_pylist()) if len(keys) > 1 else np.zeros(len(verdict))
+    if x is None or y is None:  # categorical axes: plot by index
+        x = np.arange(len(verdict), dtype=float) if x is None else x
+        y = np.zeros(len(verdict)) if y is None else y
+    fig = Figure(figsize=(8.0, 6.0), dpi=100, layout="constrained")
+    ax = fig.subplots()
+    conv = verdict == "converged"
+    sc = ax.scatter(x[conv], y[conv], c=settle[conv], cmap="viridis", s=_size(len(x)), marker="s",
+                    label="converged (colour: force settling time)")
+    if conv.any():
+        fig.colorbar(sc, ax=ax, label="force settling time [s]")
+    bounded = verdict == "bounded"
+    ax.scatter(x[bounded], y[bounded], c="0.6", s=_size(len(x)), marker="s", label="bounded, not settled")
+    div = verdict == "diverged"
+    ax.scatter(x[div], y[div], c="#e00000", s=_size(len(x)) * 0.8, marker="x", label="diverged")
+    ax.set_xlabel(keys[0])
+    ax.set_ylabel(keys[1] if len(keys) > 1 else "")
+    counts = ", ".join(f"{(verdict == v).sum()} {v}" for v in ("converged", "bounded", "diverged"))
+    ax.set_title(f"Stability map over {len(verdict)} points: {counts}", fontsize="medium")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize="small", frameon=False)
+    ax.grid(True, alpha=0.3)
+    tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
+    fig.savefig(tmp)
+    tmp.replace(path)
+
+
+def _size(n: int) -> float:
+    return float(np.clip(30000.0 / max(n, 1), 8.0, 400.0))
