@@ -4,8 +4,9 @@
 
 Prints two ratios from one process:
 - batched / bare: a BatchedRun step (terms from bound fields, both laws along the batch axis,
-  checks, per-point aggregates) over a bare ``Batch.step`` of the same models, batch size,
-  integrator and threads (target <= 1.3);
+  checks, per-point aggregates) over a bare ``Batch.step()`` of the same models, batch size,
+  integrator and threads (target <= 1.3). The bare step with ``stage=mjSTAGE_VEL``, which
+  the controller needs to read the current state's terms, is printed too;
 - single / batched: the single-run path (``Simulation.run``) per point-step over the batched
   one (target >= 10).
 The points are a gain grid around the paper's Fig. 3 scenario (all of them stable).
@@ -32,14 +33,15 @@ def configs(nsim: int, steps: int):
                                f"leader.kd={2 * w}", f"follower.kd={2 * w}"]) for w in omegas]
 
 
-def bare(run: BatchedRun, steps: int, threads: int) -> float:
+def bare(run: BatchedRun, steps: int, threads: int, stage) -> float:
+    """Seconds per simulation-step of Batch.step alone on the run's models and initial state."""
     b = mjbatch.Batch(run.model, nsim=run.batch.nsim, nthread=threads, persistent=True)
     b.set_models(run.batch.models)
     b.bind("qpos")[:] = run.batch.bind("qpos")
     b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
     t0 = time.perf_counter()
     for _ in range(steps):
-        b.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
+        b.step(stage=stage)
     return (time.perf_counter() - t0) / (steps * b.nsim)
 
 
@@ -51,10 +53,11 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     cfgs = configs(args.nsim, args.steps)
-    b_times, r_times = [], []
+    b_times, v_times, r_times = [], [], []
     for _ in range(args.repeat):
         run = BatchedRun(cfgs, nthread=args.threads)
-        b_times.append(bare(run, args.steps, args.threads))
+        b_times.append(bare(run, args.steps, args.threads, mujoco.mjtStage.mjSTAGE_NONE))
+        v_times.append(bare(run, args.steps, args.threads, mujoco.mjtStage.mjSTAGE_VEL))
         t0 = time.perf_counter()
         out = run.run()
         r_times.append((time.perf_counter() - t0) / (args.steps * args.nsim))
@@ -65,9 +68,10 @@ def main() -> None:
         t0 = time.perf_counter()
         sim.run()
         single.append((time.perf_counter() - t0) / args.steps)
-    b, r, s = min(b_times), min(r_times), float(np.median(single))
+    b, v, r, s = min(b_times), min(v_times), min(r_times), float(np.median(single))
     print(f"{args.nsim} simulations, {args.steps} steps, {args.threads} threads, RK4 0.5 ms")
     print(f"bare Batch.step        {b * 1e6:8.3f} us per simulation-step")
+    print(f"  with stage=VEL       {v * 1e6:8.3f} us per simulation-step   (the stages the controller reads)")
     print(f"batched sweep          {r * 1e6:8.3f} us per simulation-step   ratio batched/bare {r / b:6.2f}")
     print(f"single-run path        {s * 1e6:8.3f} us per simulation-step   ratio single/batched {s / r:6.1f}")
     print(f"sweep throughput       {1 / (r * 6000):8.1f} points/s for 3-s runs (6000 steps)")
