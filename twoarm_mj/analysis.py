@@ -34,6 +34,6 @@ def evaluate(result: RunResult) -> Evaluation:
     """Summary metrics, then Eq. 18 reconstructed and the Lyapunov test applied to it."""
     summary = summarize(result)
     es = reconstruct(result)
-    stability = assess(es, kind_of(result.config.disturbance), summary.verdict, result.config.sim.timestep)
+    stability = assess(es, kind_of(result.config.disturbance), summary.verdict, result.config.sim.period)
     V, z = lyapunov(es)
     return Evaluation(dataclasses.replace(summary, stability=stability.to_dict()), stability, V, z)

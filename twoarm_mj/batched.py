@@ -33,6 +33,7 @@ from mujoco import batch as mjbatch
 
 from twoarm_mj.config import Config
 from twoarm_mj.disturbance import disturbance_series
+from twoarm_mj.errors import ConfigError
 from twoarm_mj.follower import feedforward, follower_torque
 from twoarm_mj.kinematics import initial_state, leader_ik, tip_along
 from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
@@ -49,8 +50,8 @@ _WINDOW = 500  # steps of disturbance signals generated at a time (O(points x wi
 
 def layout_key(cfg: Config) -> tuple:
     """Points with equal keys can share one Batch."""
-    steps = max(1, int(round(cfg.sim.duration / cfg.sim.timestep)))
-    return (cfg.sim.timestep, steps, cfg.sim.integrator.value, cfg.follower.law.value)
+    steps = max(1, int(round(cfg.sim.duration / cfg.sim.period)))
+    return (cfg.sim.timestep, cfg.sim.period, steps, cfg.sim.integrator.value, cfg.follower.law.value)
 
 
 def _cross_xy(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -114,7 +115,15 @@ class BatchedRun:
             raise ValueError(f"configs of one batch must share timestep, steps, integrator and law, got {keys}")
         self.configs = list(configs)
         cfg0 = self.configs[0]
-        self.steps = layout_key(cfg0)[1]
+        unsupported = [f"point {i}: {what}" for i, c in enumerate(self.configs) for what, used in (
+            ("sensing (noise, bias, filter)", c.sensing != type(c.sensing)()),
+            ("actuation (torque limits)", c.actuation != type(c.actuation)()),
+            ("controller_model (model error)", c.controller_model is not None)) if used]
+        if unsupported:
+            raise ConfigError([f"{u}: not supported in batched sweeps yet; run such points with `twoarm-mj run`"
+                               for u in unsupported[:5]])
+        self.steps = layout_key(cfg0)[2]
+        self.substeps = cfg0.sim.substeps
         self.law = cfg0.follower.law
         models = [build_model(c) for c in self.configs]
         self.model = models[0]
@@ -122,7 +131,7 @@ class BatchedRun:
         n = len(models)
         self.batch = mjbatch.Batch(self.model, nsim=n, nthread=nthread, persistent=True)
         self.batch.set_models(models)
-        self.times = np.round(np.arange(self.steps) * cfg0.sim.timestep, 12)
+        self.times = np.round(np.arange(self.steps) * cfg0.sim.period, 12)
         stack = lambda f: np.array([f(c) for c in self.configs], dtype=float)  # noqa: E731
         starts = [initial_state(c) for c in self.configs]
         self.q_b0 = np.array([s[0] for s in starts])
@@ -234,7 +243,8 @@ class BatchedRun:
                 tau_a = tau_a + d_a_win[:, w]
             ctrl[:, ix.ctrl_b] = tau_b
             ctrl[:, ix.ctrl_a] = tau_a
-            b.step(ids=None if alive.all() else np.flatnonzero(alive), stage=mujoco.mjtStage.mjSTAGE_VEL)
+            b.step(ids=None if alive.all() else np.flatnonzero(alive), nstep=self.substeps,
+                   stage=mujoco.mjtStage.mjSTAGE_VEL)
             if progress is not None and (k + 1) % every == 0:
                 progress(k + 1, self.steps)
         wall = _time.perf_counter() - start
@@ -277,7 +287,7 @@ class BatchedRun:
                                                  cfg.sim.max_force, cfg.sim.singular_tolerance)
             divergence = Divergence(float(times[done - 1]), int(done - 1), reason)
         elif warned:  # a warning on the very last step
-            divergence = Divergence(float(done * cfg.sim.timestep), int(done - 1), warned)
+            divergence = Divergence(float(done * cfg.sim.period), int(done - 1), warned)
 
         def settle(last):
             if last < 0:

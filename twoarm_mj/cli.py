@@ -85,23 +85,30 @@ def run(
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
     no_recording: bool = typer.Option(False, "--no-recording", help="skip recording.rrd"),
     plot: bool = typer.Option(False, "--plot", help="also write plot.png (the paper's figure layout)"),
+    force: bool = typer.Option(False, "--force", help="replace an existing run folder"),
 ) -> None:
-    """Simulate one config and write its run folder."""
+    """Simulate one config and write its run folder (Ctrl-C stops it and keeps what ran)."""
 
     def body() -> None:
         from twoarm_mj.rundir import write_run
         from twoarm_mj.runner import Simulation
 
+        from twoarm_mj.rundir import check_target
+
         cfg = load_config(config, sets or [])
         target = out_dir if out_dir is not None else Path("runs") / config.stem
+        check_target(target, force=force)  # before simulating: refuse early, write nothing
         sim = Simulation(cfg)
         bar = _LazyProgress(f"simulating {config.name}")
         try:
             result = sim.run(progress=bar)
         finally:
             bar.close()
-        summary = write_run(result, target, recording=not no_recording, plot=plot)
+        summary = write_run(result, target, recording=not no_recording, plot=plot, force=force)
         _print_summary(summary, target)
+        if result.interrupted:
+            typer.echo(f"interrupted: the {summary.steps} steps done are saved in {target}", err=True)
+            raise typer.Exit(130)
 
     _guard(body)
 
@@ -111,6 +118,7 @@ def figures(
     out_dir: Path = typer.Option(Path("figures"), "--out", help="where the PNGs go"),
     runs_dir: Path = typer.Option(Path("runs"), "--runs", help="run folders to reuse or write"),
     configs_dir: Path = typer.Option(Path("configs"), "--configs", help="folder holding the paper's fig*.yaml"),
+    force: bool = typer.Option(False, "--force", help="replace run folders that hold other runs"),
 ) -> None:
     """Write fig2.png ... fig5.png (the paper's Figs. 2-5) and compare.png, running what is missing."""
 
@@ -126,7 +134,7 @@ def figures(
         out_dir.mkdir(parents=True, exist_ok=True)
         panels = []
         for key, (stem, title) in PAPER_FIGURES.items():
-            stored, reused = run_or_reuse(load_config(paths[key]), runs_dir / stem)
+            stored, reused = run_or_reuse(load_config(paths[key]), runs_dir / stem, force=force)
             save(run_figure(stored.trace, stored.summary, stored.config, title), out_dir / f"{key}.png")
             panels.append((title, stored.trace, stored.summary))
             out.print(f"{key}.png  {stem}: {stored.summary.verdict} "
@@ -163,6 +171,7 @@ def analyze(
     target: Path = typer.Argument(..., help="a config (.yaml) or a run folder"),
     runs_dir: Path = typer.Option(Path("runs"), "--runs", help="where a config's run is reused or written"),
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key of the config (repeatable)"),
+    force: bool = typer.Option(False, "--force", help="replace a run folder that holds another run"),
 ) -> None:
     """The stability test of Section 5 for a run: constants, condition, prediction, physics."""
 
@@ -179,7 +188,7 @@ def analyze(
             C = [*cfg.leader.kd, *cfg.follower.kd]
             G = [*cfg.leader.kp, *cfg.follower.kp]
             _print_constants(gain_constants(C, G))  # from the gains alone, before any simulation
-            stored, reused = run_or_reuse(cfg, runs_dir / target.stem)
+            stored, reused = run_or_reuse(cfg, runs_dir / target.stem, force=force)
             out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
         stab = stored.summary.stability
         if stab is None:  # a run folder from before the analysis existed
@@ -304,7 +313,7 @@ def _print_summary(s, target: Path) -> None:
     table = Table(show_header=False, box=None, pad_edge=False)
     table.add_column(style="bold")
     table.add_column()
-    colour = {"converged": "green", "bounded": "yellow", "diverged": "red"}[s.verdict]
+    colour = {"converged": "green", "bounded": "yellow", "diverged": "red", "interrupted": "magenta"}[s.verdict]
     table.add_row("verdict", f"[{colour}]{s.verdict}[/]")
     table.add_row("reason", Text(s.reason))
     if s.diverged_at is not None:

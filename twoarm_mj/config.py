@@ -25,7 +25,7 @@ from pydantic import BaseModel, BeforeValidator, Field, ValidationError, Validat
 
 from twoarm_mj.disturbance import DisturbanceConfig
 from twoarm_mj.errors import ConfigError
-from twoarm_mj.fields import Gain3, Num, Pos, StrictModel, Vec3, exactly_three
+from twoarm_mj.fields import Gain3, NonNegNum, Num, Pos, StrictModel, Vec3, exactly_three
 
 __all__ = [
     "Config", "SimConfig", "LeaderConfig", "FollowerConfig", "TaskConfig", "SceneConfig",
@@ -59,6 +59,9 @@ class SimConfig(_Model):
     singular_tolerance: Pos = Field(
         1.0e-3, description="divergence: follower abs(det J_a) / (l1 l2) below this, or its sign flipped [-]")
 
+    control_period: Pos | None = Field(
+        None, description="controller period, a whole number of timesteps; torques held in between [s] (default: timestep)")
+
     @field_validator("duration")
     @classmethod
     def _at_least_one_step(cls, duration: float, info: ValidationInfo) -> float:
@@ -66,6 +69,32 @@ class SimConfig(_Model):
         if timestep is not None and timestep > duration:
             raise ValueError(f"shorter than one step (sim.timestep = {timestep:g} s)")
         return duration
+
+    @field_validator("control_period")
+    @classmethod
+    def _whole_steps(cls, period: float | None, info: ValidationInfo) -> float | None:
+        timestep = info.data.get("timestep")
+        if period is None or timestep is None:
+            return period
+        ratio = period / timestep
+        if ratio < 1 - 1e-9:
+            raise ValueError(f"below sim.timestep = {timestep:g} s: the controller cannot run faster than the physics")
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"not a whole number of timesteps ({ratio:.4g} x sim.timestep = {timestep:g} s)")
+        duration = info.data.get("duration")
+        if duration is not None and period > duration:
+            raise ValueError(f"longer than sim.duration = {duration:g} s")
+        return period
+
+    @property
+    def period(self) -> float:
+        """Time between two control steps, i.e. between two trace rows [s]."""
+        return self.control_period if self.control_period is not None else self.timestep
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.period / self.timestep))
 
 
 class LeaderConfig(_Model):
@@ -128,6 +157,25 @@ class SceneConfig(_Model):
         return k
 
 
+class SensingConfig(_Model):
+    seed: int = Field(0, ge=0, description="seed of the sensor noise")
+    force_noise: Vec3 = Field((0.0, 0.0, 0.0), description="std of white noise on F, per axis [N, N, N m]")
+    force_bias: Vec3 = Field((0.0, 0.0, 0.0), description="constant bias on F, per axis [N, N, N m]")
+    filter_tau: NonNegNum = Field(0.0, description="first-order filter on F and F', time constant; 0 = off [s]")
+
+    @field_validator("force_noise")
+    @classmethod
+    def _std(cls, v):
+        if min(v) < 0:
+            raise ValueError("standard deviations must be >= 0")
+        return v
+
+
+class ActuationConfig(_Model):
+    leader_torque_limit: Gain3 | None = Field(None, description="limit on abs(tau_b) per joint; null = none [N m]")
+    follower_torque_limit: Gain3 | None = Field(None, description="limit on abs(tau_a) per joint; null = none [N m]")
+
+
 class Config(_Model):
     sim: SimConfig = SimConfig()
     leader: LeaderConfig = LeaderConfig()
@@ -135,6 +183,10 @@ class Config(_Model):
     task: TaskConfig = TaskConfig()
     scene: SceneConfig = SceneConfig()
     disturbance: DisturbanceConfig = DisturbanceConfig()
+    sensing: SensingConfig = SensingConfig()
+    actuation: ActuationConfig = ActuationConfig()
+    controller_model: SceneConfig | None = Field(
+        None, description="the scene the controllers believe in (keys of scene, partial); null = exact knowledge")
 
     def to_yaml(self) -> str:
         """The fully resolved config, loadable again by :func:`load_config`."""
@@ -219,6 +271,10 @@ def load_config(path: str | Path | None = None, sets: list[str] = ()) -> Config:
     base = Config().model_dump(mode="json")
     merged = _merge(base, data)
     apply_overrides(merged, list(sets))
+    model = merged.get("controller_model")
+    if isinstance(model, dict) and isinstance(merged.get("scene"), dict):
+        # controller_model gives only what the controllers get wrong: the rest is the scene
+        merged["controller_model"] = _merge(merged["scene"], model)
     try:
         cfg = Config.model_validate(merged)
     except ValidationError as exc:

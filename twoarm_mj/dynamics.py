@@ -92,3 +92,11 @@ class Terms:
         self.x_b[0], self.x_b[1] = self._p_o[0], self._p_o[1]
         self.x_b[2] = self._yaw_b + self.q_b.sum()
         return self
+
+    def reaction(self, F: np.ndarray) -> np.ndarray:
+        """H_b*^-1 J_g^T F for a force F (3,) other than the one this model's sites give
+        (a measured, noisy or filtered reading)."""
+        gen, acc = np.zeros((1, self.model.nv)), np.zeros((1, self.model.nv))
+        gen[0, self.ix.dof_b] = self.J_g.T @ F
+        mujoco.mj_solveM(self.model, self.data, acc, gen)
+        return acc[0, self.ix.dof_b]

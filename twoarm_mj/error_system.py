@@ -101,7 +101,7 @@ def _desired_motion_q(cfg: Config, model: mujoco.MjModel, ix: SceneIndex, times:
         return np.zeros((n, 6))
     q_b0, _ = initial_state(cfg)
     q_d, qd_d, qdd_d = cubic(q_b0, leader_ik(cfg.task.object_goal, cfg), cfg.task.move_time, times)
-    stride = max(1, int(round(grid_step / cfg.sim.timestep)))
+    stride = max(1, int(round(grid_step / cfg.sim.period)))
     held = int(np.searchsorted(times, cfg.task.move_time))  # from here on q_d is constant
     grid = np.unique(np.concatenate([np.arange(0, min(held, n), stride), [min(held, n - 1), n - 1]]))
     follower = bool(dist_a.any())

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-__all__ = ["Num", "Pos", "NonNeg", "Gain3", "Vec3", "Torque3", "StrictModel", "exactly_three"]
+__all__ = ["Num", "Pos", "NonNeg", "NonNegNum", "Gain3", "Vec3", "Torque3", "StrictModel", "exactly_three"]
 
 
 def _broadcast3(value: Any) -> Any:
@@ -36,6 +36,7 @@ def exactly_three(value: Any) -> Any:
 Num = Annotated[float, BeforeValidator(_no_bool), Field(allow_inf_nan=False)]
 Pos = Annotated[float, BeforeValidator(_no_bool), Field(gt=0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+NonNegNum = Annotated[float, BeforeValidator(_no_bool), Field(ge=0, allow_inf_nan=False)]
 Gain3 = Annotated[tuple[NonNeg, NonNeg, NonNeg], BeforeValidator(exactly_three), BeforeValidator(_broadcast3)]
 Vec3 = Annotated[tuple[Num, Num, Num], BeforeValidator(exactly_three)]
 Torque3 = Annotated[tuple[Num, Num, Num], BeforeValidator(exactly_three), BeforeValidator(_broadcast3)]

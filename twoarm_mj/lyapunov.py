@@ -130,6 +130,8 @@ def assess(es: ErrorSystem, kind: Kind, verdict: str, timestep: float) -> Stabil
     bound, agrees = None, None
     if not holds:
         predicted = "none (the condition fails; it is sufficient, not necessary)"
+    elif verdict == "interrupted":
+        predicted = f"{'X, Y -> 0' if theorem == 1 else 'a bound'} (Theorem {theorem}); not checked, the run was cut short"
     elif theorem == 1:
         predicted = "X, Y -> 0 (Theorem 1)"
         agrees = verdict == "converged"

@@ -11,6 +11,7 @@ not settled, ``diverged`` stopped by the divergence detector.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import asdict, dataclass
 
@@ -30,6 +31,7 @@ class Verdict(str, enum.Enum):
     CONVERGED = "converged"
     BOUNDED = "bounded"
     DIVERGED = "diverged"
+    INTERRUPTED = "interrupted"
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,8 @@ class Summary:
     final_tracking_error: float
     max_joint_error: float
     wall_time: float
+    saturated_steps: int = 0  # control steps with at least one torque clipped
+    model_mismatch: dict | None = None  # {scene key: {"plant": value, "controller": value}}
     stability: dict | None = None  # twoarm_mj.lyapunov.Stability, added by analysis.evaluate
 
     def to_dict(self) -> dict:
@@ -80,13 +84,40 @@ def summarize(result: RunResult) -> Summary:
     band = force_band(cfg)
     force = np.linalg.norm(tr["force"], axis=1)
     pos_err = np.linalg.norm(tr["leader_pose"][:, :2] - tr["leader_pose_des"][:, :2], axis=1)
-    return make_summary(
+    summary = make_summary(
         cfg, steps=len(tr), divergence=result.divergence,
         t_force=settling_time(force, band, times), t_pos=settling_time(pos_err, POSITION_BAND, times),
         max_force=_finite_max(force), final_force=float(force[-1]),
         max_tracking=_finite_max(pos_err), final_tracking=float(pos_err[-1]),
         max_joint=_finite_max(np.abs(tr["error"]).max(axis=1)), wall_time=result.wall_time)
+    saturated = int(np.count_nonzero((tr["sat_leader"] > 0) | (tr["sat_follower"] > 0)))
+    changes: dict = {"saturated_steps": saturated, "model_mismatch": model_mismatch(cfg)}
+    if result.interrupted:
+        t = float(times[-1]) if len(times) else 0.0
+        changes.update(verdict=Verdict.INTERRUPTED.value,
+                       reason=f"interrupted (SIGINT) at t = {t:.4g} s after {len(tr)} of "
+                              f"{int(round(cfg.sim.duration / cfg.sim.period))} steps")
+    return dataclasses.replace(summary, **changes)
 
+
+def model_mismatch(cfg: Config) -> dict | None:
+    """The scene keys on which the controllers' model differs from the plant, or None."""
+    if cfg.controller_model is None:
+        return None
+    out = {}
+
+    def walk(a, b, prefix):
+        if isinstance(a, dict):
+            for key in a:
+                walk(a[key], b[key], f"{prefix}{key}.")
+        elif isinstance(a, list) and a and isinstance(a[0], dict):
+            for i, (x, y) in enumerate(zip(a, b)):
+                walk(x, y, f"{prefix}{i}.")
+        elif a != b:
+            out[prefix.rstrip(".")] = {"plant": a, "controller": b}
+
+    walk(cfg.scene.model_dump(mode="json"), cfg.controller_model.model_dump(mode="json"), "")
+    return out
 
 def make_summary(cfg: Config, *, steps: int, divergence, t_force, t_pos, max_force: float, final_force: float,
                  max_tracking: float, final_tracking: float, max_joint: float, wall_time: float) -> Summary:
@@ -107,7 +138,7 @@ def make_summary(cfg: Config, *, steps: int, divergence, t_force, t_pos, max_for
         reason = "; ".join(parts)
     return Summary(
         verdict=verdict.value, diverged_at=None if divergence is None else float(divergence.time),
-        reason=reason, steps=steps, simulated_time=float(steps * cfg.sim.timestep),
+        reason=reason, steps=steps, simulated_time=float(steps * cfg.sim.period),
         law=cfg.follower.law.value, force_band=band, position_band=POSITION_BAND,
         max_force_norm=max_force, final_force_norm=final_force, settling_time_force=t_force,
         settling_time_position=t_pos, max_tracking_error=max_tracking, final_tracking_error=final_tracking,

@@ -50,7 +50,8 @@ SERIES = {
     "torque/leader": ("tau_leader", ["tau_b1 [N m]", "tau_b2 [N m]", "tau_b3 [N m]"], _JOINTS),
     "torque/follower": ("tau_follower", ["tau_a1 [N m]", "tau_a2 [N m]", "tau_a3 [N m]"], _JOINTS),
 }
-_VERDICT_COLOUR = {"converged": [40, 170, 60], "bounded": [230, 160, 20], "diverged": [220, 30, 30]}
+_VERDICT_COLOUR = {"converged": [40, 170, 60], "bounded": [230, 160, 20], "diverged": [220, 30, 30],
+                   "interrupted": [180, 40, 180]}
 
 
 @functools.lru_cache(maxsize=None)
@@ -106,7 +107,7 @@ def write_recording(result: RunResult, evaluation: Evaluation, path: str | Path)
     rec.set_log_time_enabled(False)  # only the simulation's timelines, sim_time and step
     try:
         rec.save(str(tmp), default_blueprint=blueprint(cfg))
-        times = sim_time_ns(len(tr), cfg.sim.timestep)
+        times = sim_time_ns(len(tr), cfg.sim.period)
 
         def indexes_for(rows) -> list[rr.TimeColumn]:
             return [rr.TimeColumn("sim_time", duration=times[rows].astype("timedelta64[ns]")),

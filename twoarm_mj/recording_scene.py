@@ -60,7 +60,7 @@ def log_scene(rec: rr.RecordingStream, result: RunResult, indexes_for) -> None:
     cfg, tr = result.config, result.trace
     model = result.model if result.model is not None else build_model(cfg)
     ix = SceneIndex.of(model)
-    rows = scene_rows(len(tr), cfg.sim.timestep)
+    rows = scene_rows(len(tr), cfg.sim.period)
     n = len(rows)
     caps, boxes, cyls = (np.flatnonzero(model.geom_type == t) for t in
                          (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER))

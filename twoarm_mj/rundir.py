@@ -34,14 +34,17 @@ def _json_safe(value):
     return value
 
 
-def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plot: bool = False) -> Summary:
-    """Write the run folder ``out`` (replacing an older one only once the new one is complete).
+def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plot: bool = False,
+              force: bool = True) -> Summary:
+    """Write the run folder ``out``; an older one is replaced only once the new one is complete.
 
     Args:
         recording: write ``recording.rrd``.
         plot: write ``plot.png``, the run in the paper's figure layout.
+        force: replace an existing ``out``; without it an existing ``out`` is an error.
     """
     out = Path(out)
+    check_target(out, force=force)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     if tmp.exists():
@@ -95,8 +98,16 @@ def read_run(path: str | Path) -> StoredRun:
         raise ConfigError([f"run folder '{path}' cannot be read ({first}); run its config again"]) from None
 
 
-def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True) -> tuple[StoredRun, bool]:
+def check_target(out: Path, *, force: bool) -> None:
+    """Refuse to write into an existing path unless forced (nothing is overwritten by surprise)."""
+    if out.exists() and not force:
+        raise ConfigError([f"--out: '{out}' already exists; pass --force to replace it, or choose another folder"])
+
+
+def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force: bool = False) -> tuple[StoredRun, bool]:
     """The run folder ``out`` of ``cfg``: reused if it holds exactly this config, else simulated.
+
+    A folder that holds another run is replaced only with ``force``.
 
     Returns:
         (the run, whether it was reused).
@@ -108,5 +119,7 @@ def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True) -> tup
             return stored, True
     except ConfigError:
         pass  # missing, partial or from another version: simulate afresh
-    write_run(simulate(cfg), out, recording=recording)
+    if out.exists() and not force:
+        raise ConfigError([f"'{out}' holds another run than this config's; pass --force to replace it"])
+    write_run(simulate(cfg), out, recording=recording, force=True)
     return read_run(out), False

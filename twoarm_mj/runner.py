@@ -35,6 +35,7 @@ from twoarm_mj.follower import feedforward, follower_torque
 from twoarm_mj.kinematics import initial_state, leader_ik, leader_object_pose
 from twoarm_mj.leader import leader_acceleration, leader_torque
 from twoarm_mj.scene import SceneIndex, build_model
+from twoarm_mj.sensing import ForceSensor, TorqueLimits
 from twoarm_mj.trace import COLUMNS, Trace, col
 from twoarm_mj.trajectory import cubic
 
@@ -60,13 +61,15 @@ class Divergence:
 @dataclass(frozen=True)
 class RunResult:
     """A finished run: its config, trace, divergence (None if it ran to the end), wall time [s],
-    and the compiled plant it ran on (None for a run read back from its folder)."""
+    the compiled plant it ran on (None for a run read back from its folder), and whether it
+    was interrupted (SIGINT) before its end."""
 
     config: Config
     trace: Trace
     divergence: Divergence | None
     wall_time: float
     model: mujoco.MjModel | None = None
+    interrupted: bool = False
 
 
 class Simulation:
@@ -77,82 +80,109 @@ class Simulation:
         self.model = build_model(cfg)
         self.data = mujoco.MjData(self.model)
         self.index = SceneIndex.of(self.model)
-        self.steps = max(1, int(round(cfg.sim.duration / cfg.sim.timestep)))
+        self.steps = max(1, int(round(cfg.sim.duration / cfg.sim.period)))
         q_b0, q_a0 = initial_state(cfg)
         self.data.qpos[self.index.qpos_b] = q_b0
         self.data.qpos[self.index.qpos_a] = q_a0
         self.data.qvel[:] = 0.0
-        self.times = np.round(np.arange(self.steps) * cfg.sim.timestep, 12)  # k dt, no float fuzz
+        self.times = np.round(np.arange(self.steps) * cfg.sim.period, 12)  # k T, no float fuzz
         q_goal = leader_ik(cfg.task.object_goal, cfg)
         self.q_des, self.qd_des, self.qdd_des = cubic(q_b0, q_goal, cfg.task.move_time, self.times)
         self.dist_b = disturbance_series(cfg.disturbance, "leader", self.times)  # D_b(t), Eq. 8
         self.dist_a = disturbance_series(cfg.disturbance, "follower", self.times)  # D_a(t), Eq. 16
         l1, l2 = cfg.scene.links[0].length, cfg.scene.links[1].length
         self.det_scale = 1.0 / (l1 * l2)
+        # the controllers' own model when they do not know the plant exactly (controller_model)
+        self.belief = None if cfg.controller_model is None else cfg.model_copy(update={"scene": cfg.controller_model})
+        if self.belief is not None:
+            self.cmodel = build_model(self.belief)
+            self.cdata = mujoco.MjData(self.cmodel)
 
     def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 2000) -> RunResult:
-        """Step to the end or to the first sign of divergence.
+        """Step to the end, to the first sign of divergence, or to a Ctrl-C (SIGINT).
 
         Args:
             progress: called as ``progress(steps_done, steps_total)`` every ``every`` steps.
         """
         cfg, m, d, ix = self.cfg, self.model, self.data, self.index
         terms = Terms(m, d, ix, cfg)
+        ctl = terms if self.belief is None else Terms(self.cmodel, self.cdata, SceneIndex.of(self.cmodel), self.belief)
+        sensor, limits = ForceSensor(cfg, self.steps), TorqueLimits(cfg)
+        exact = ctl is terms and not sensor.active  # the plain loop: nothing between plant and laws
         rows = np.full((self.steps, len(COLUMNS)), np.nan)
         kpb, kdb = np.asarray(cfg.leader.kp), np.asarray(cfg.leader.kd)
         kpf, kdf = np.asarray(cfg.follower.kp), np.asarray(cfg.follower.kd)
-        kpp, law = terms.kpp, cfg.follower.law
-        limits = (cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance)
+        kpp, law, nsub = ctl.kpp, cfg.follower.law, cfg.sim.substeps
+        limits_div = (cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance)
         warn0 = _warnings(d)
         c_force, c_fdot, c_err, c_edot = col["force"], col["force_dot"], col["error"], col["error_dot"]
         c_pose, c_tb, c_ta = col["leader_pose"], col["tau_leader"], col["tau_follower"]
         c_qb, c_qdb, c_qa, c_qda, c_det = (col[g] for g in ("leader_q", "leader_qd", "follower_q",
                                                              "follower_qd", "follower_det"))
-        divergence, det0, done = None, None, 0
+        c_meas, c_sb, c_sa = col["force_meas"], col["sat_leader"].start, col["sat_follower"].start
+        divergence, det0, done, interrupted = None, None, 0, False
         start = _time.perf_counter()
-        for k in range(self.steps):
-            mujoco.mj_fwdPosition(m, d)
-            mujoco.mj_fwdVelocity(m, d)
-            terms.update()
-            e = terms.q_b - self.q_des[k]
-            e_dot = terms.qd_b - self.qd_des[k]
-            u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
-            tau_b = leader_torque(terms.H_b, terms.C_b, u_b)
-            det = float(np.linalg.det(terms.J_a)) * self.det_scale
-            try:
-                a_ff = feedforward(law, terms.react_b, terms.J_g, terms.Jd_g, u_b, terms.qd_b)
-                tau_a = follower_torque(terms.H_a, terms.C_a, terms.J_a, terms.Jd_a, terms.qd_a,
-                                        terms.F, terms.Fd, a_ff, kpp, kpf, kdf)
-            except np.linalg.LinAlgError:
-                tau_a = np.full(3, np.nan)
-            row = rows[k]
-            row[0] = self.times[k]
-            row[c_force], row[c_fdot], row[c_err], row[c_edot] = terms.F, terms.Fd, e, e_dot
-            row[c_pose], row[c_tb], row[c_ta] = terms.x_b, tau_b, tau_a
-            row[c_qb], row[c_qdb], row[c_qa], row[c_qda] = terms.q_b, terms.qd_b, terms.q_a, terms.qd_a
-            row[c_det] = det
-            done = k + 1
-            if det0 is None:
-                det0 = det
-            reason = _check(d, terms.F, tau_b, tau_a, det, det0, *limits)
-            if reason:
-                divergence = Divergence(float(self.times[k]), k, _mujoco_reason(d, warn0) or reason)
-                break
-            d.ctrl[ix.ctrl_b] = tau_b + self.dist_b[k]
-            d.ctrl[ix.ctrl_a] = tau_a + self.dist_a[k]
-            mujoco.mj_step(m, d)
-            if progress is not None and done % every == 0:
-                progress(done, self.steps)
-        if divergence is None and (reason := _mujoco_reason(d, warn0)):
+        try:
+            for k in range(self.steps):
+                mujoco.mj_fwdPosition(m, d)
+                mujoco.mj_fwdVelocity(m, d)
+                terms.update()
+                if ctl is not terms:  # the controllers' model at the measured state
+                    self.cdata.qpos[:], self.cdata.qvel[:] = d.qpos, d.qvel
+                    mujoco.mj_fwdPosition(self.cmodel, self.cdata)
+                    mujoco.mj_fwdVelocity(self.cmodel, self.cdata)
+                    ctl.update()
+                if exact:
+                    F, Fd, react = terms.F, terms.Fd, terms.react_b
+                else:
+                    F, Fd = sensor.read(k, terms.F, ctl.Fd)
+                    react = ctl.reaction(F)
+                e = terms.q_b - self.q_des[k]
+                e_dot = terms.qd_b - self.qd_des[k]
+                u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
+                tau_b = leader_torque(ctl.H_b, ctl.C_b, u_b)
+                det = float(np.linalg.det(ctl.J_a)) * self.det_scale
+                try:
+                    a_ff = feedforward(law, react, ctl.J_g, ctl.Jd_g, u_b, terms.qd_b)
+                    tau_a = follower_torque(ctl.H_a, ctl.C_a, ctl.J_a, ctl.Jd_a, terms.qd_a, F, Fd, a_ff, kpp,
+                                            kpf, kdf)
+                except np.linalg.LinAlgError:
+                    tau_a = np.full(3, np.nan)
+                row = rows[k]
+                if limits.active:
+                    tau_b, tau_a, row[c_sb], row[c_sa] = limits.apply(tau_b, tau_a)
+                row[0] = self.times[k]
+                row[c_force], row[c_fdot], row[c_err], row[c_edot] = terms.F, terms.Fd, e, e_dot
+                row[c_pose], row[c_tb], row[c_ta] = terms.x_b, tau_b, tau_a
+                row[c_qb], row[c_qdb], row[c_qa], row[c_qda] = terms.q_b, terms.qd_b, terms.q_a, terms.qd_a
+                row[c_det] = det
+                row[c_meas] = F
+                done = k + 1
+                if det0 is None:
+                    det0 = det
+                reason = _check(d, terms.F, tau_b, tau_a, det, det0, *limits_div)
+                if reason:
+                    divergence = Divergence(float(self.times[k]), k, _mujoco_reason(d, warn0) or reason)
+                    break
+                d.ctrl[ix.ctrl_b] = tau_b + self.dist_b[k]
+                d.ctrl[ix.ctrl_a] = tau_a + self.dist_a[k]
+                mujoco.mj_step(m, d, nsub)
+                if progress is not None and done % every == 0:
+                    progress(done, self.steps)
+        except KeyboardInterrupt:  # Ctrl-C: keep the rows done so far; the caller marks the run
+            interrupted = True
+        if divergence is None and not interrupted and (reason := _mujoco_reason(d, warn0)):
             divergence = Divergence(float(d.time), done - 1, reason)  # a warning on the last step
         wall = _time.perf_counter() - start
         if progress is not None:
-            progress(self.steps if divergence is None else done, self.steps)
+            progress(self.steps if divergence is None and not interrupted else done, self.steps)
         rows = rows[:done]
         rows[:, col["leader_pose_des"]] = leader_object_pose(self.q_des[:done], cfg)
         rows[:, col["dist_leader"]] = self.dist_b[:done]
         rows[:, col["dist_follower"]] = self.dist_a[:done]
-        return RunResult(cfg, Trace(rows), divergence, wall, self.model)
+        if not limits.active:
+            rows[:, c_sb] = rows[:, c_sa] = 0.0
+        return RunResult(cfg, Trace(rows), divergence, wall, self.model, interrupted)
 
 
 def _warnings(d: mujoco.MjData) -> dict:

@@ -7,8 +7,10 @@ Columns (units): ``step``; ``time`` [s]; ``force_x, force_y, force_phi`` the sen
 [N m]; joint states ``leader_q1..3``, ``leader_qd1..3``, ``follower_q1..3``,
 ``follower_qd1..3``; ``follower_det`` = det(J_a) / (l1 l2), the follower's distance from a
 singularity [-]; ``dist_leader_1..3``, ``dist_follower_1..3``, the input disturbances D_b, D_a
-[N m]. Row k holds the state at ``time`` and the torques held from it for one step; the
-actuators apply ``tau_* + dist_*``.
+[N m]; ``force_meas_*``, the reading the controllers got (with bias, noise and filter, when
+``sensing`` adds them); ``sat_leader``, ``sat_follower``, how many joints the torque limits
+clipped. Row k holds the state at ``time`` and the torques held from it for one control
+period; the actuators apply ``tau_* + dist_*``.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ _GROUPS = {
     "follower_det": ["follower_det"],
     "dist_leader": _group("dist_leader_", "123"),
     "dist_follower": _group("dist_follower_", "123"),
+    "force_meas": _group("force_meas_", _XYP),
+    "sat_leader": ["sat_leader"],
+    "sat_follower": ["sat_follower"],
 }
 COLUMNS: list[str] = [name for names in _GROUPS.values() for name in names]
 
