@@ -44,6 +44,9 @@ def test_every_series_equals_the_trace_sample_for_sample(fig3_recording):
     tr = result.trace
     expected_t = np.arange(len(tr), dtype=np.int64) * 500_000  # integer nanoseconds, no float drift
     for entity, (group, names, _) in SERIES.items():
+        if f"/{entity}" not in entities:  # measured force and saturation: only when configured
+            assert entity in ("force/F_measured", "torque/saturated_leader", "torque/saturated_follower")
+            continue
         t, values = column(entities[f"/{entity}"], "Scalars:scalars")
         np.testing.assert_array_equal(t, expected_t, err_msg=entity)
         np.testing.assert_array_equal(values, tr[group], err_msg=entity)

@@ -18,6 +18,9 @@ EXPECTED = {
     "fig5_small_gains": "diverged",
     "disturbed_vanishing": "converged",
     "disturbed_persistent": "converged",
+    "mismatch_object_mass": "converged",
+    "noisy_sensor": "bounded",
+    "torque_limits": "converged",
 }
 
 

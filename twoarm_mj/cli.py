@@ -324,6 +324,11 @@ def _print_summary(s, target: Path) -> None:
     table.add_row("settling time, force", _fmt(s.settling_time_force, " s"))
     table.add_row("settling time, position", _fmt(s.settling_time_position, " s"))
     table.add_row("max tracking error", _fmt(s.max_tracking_error * 1e3, " mm"))
+    if s.saturated_steps:
+        table.add_row("torque saturation", f"{s.saturated_steps} of {s.steps} steps")
+    if s.model_mismatch:
+        table.add_row("model error", Text(", ".join(f"{k} {v['plant']} (plant) vs {v['controller']} (controllers)"
+                                                    for k, v in s.model_mismatch.items())))
     table.add_row("run folder", Text(str(target)))
     out.print(table)
 

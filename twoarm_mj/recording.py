@@ -49,6 +49,14 @@ SERIES = {
     "leader/pose_des": ("leader_pose_des", ["x_des [m]", "y_des [m]", "phi_des [rad]"], _POSE_DES),
     "torque/leader": ("tau_leader", ["tau_b1 [N m]", "tau_b2 [N m]", "tau_b3 [N m]"], _JOINTS),
     "torque/follower": ("tau_follower", ["tau_a1 [N m]", "tau_a2 [N m]", "tau_a3 [N m]"], _JOINTS),
+    "force/F_measured": ("force_meas", ["F_x read [N]", "F_y read [N]", "F_phi read [N m]"], _POSE_DES),
+    "torque/saturated_leader": ("sat_leader", ["leader joints clipped"], [[214, 39, 40]]),
+    "torque/saturated_follower": ("sat_follower", ["follower joints clipped"], [[148, 103, 189]]),
+}
+_ONLY_IF_USED = {  # series that repeat others or stay zero unless sensing / actuation is configured
+    "force/F_measured": lambda tr: not np.array_equal(tr["force_meas"], tr["force"]),
+    "torque/saturated_leader": lambda tr: bool(tr["sat_leader"].any()),
+    "torque/saturated_follower": lambda tr: bool(tr["sat_follower"].any()),
 }
 _VERDICT_COLOUR = {"converged": [40, 170, 60], "bounded": [230, 160, 20], "diverged": [220, 30, 30],
                    "interrupted": [180, 40, 180]}
@@ -76,7 +84,7 @@ def blueprint(cfg: Config) -> rrb.Blueprint:
     distance = 1.3 * max(abs(b.x - a.x), abs(b.y - a.y), 1.0)
     eye = rrb.EyeControls3D(position=[centre[0], centre[1], distance], look_target=centre, eye_up=[0, 1, 0])
     plots = rrb.Vertical(
-        rrb.TimeSeriesView(origin="/force", contents=["/force/F", "/force/verdict"],
+        rrb.TimeSeriesView(origin="/force", contents=["/force/F", "/force/F_measured", "/force/verdict"],
                            name="Force regulation F [N, N m]"),
         rrb.TimeSeriesView(origin="/leader", name="Leader (object centre) vs desired [m, rad]"),
         rrb.Tabs(
@@ -115,6 +123,8 @@ def write_recording(result: RunResult, evaluation: Evaluation, path: str | Path)
 
         everything = indexes_for(np.arange(len(tr)))
         for entity, (group, _, _) in SERIES.items():
+            if entity in _ONLY_IF_USED and not _ONLY_IF_USED[entity](tr):
+                continue
             rec.log(entity, _series_style(entity), static=True)
             rec.send_columns(entity, indexes=everything,
                              columns=rr.Scalars.columns(scalars=np.ascontiguousarray(tr[group])))

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from twoarm_mj.config import Config, Integrator
+from twoarm_mj.errors import ConfigError
 from twoarm_mj.kinematics import phi_offset
 
 __all__ = ["MJCF_PATH", "build_spec", "build_model", "SceneIndex"]
@@ -90,8 +91,11 @@ def build_spec(cfg: Config) -> mujoco.MjSpec:
 
 
 def build_model(cfg: Config) -> mujoco.MjModel:
-    """Compile the config's scene."""
-    return build_spec(cfg).compile()
+    """Compile the config's scene; a scene MuJoCo refuses is bad input (ConfigError)."""
+    try:
+        return build_spec(cfg).compile()
+    except ValueError as exc:  # e.g. "mass and inertia of moving bodies must be larger than mjMINVAL"
+        raise ConfigError([f"scene: MuJoCo cannot compile this scene: {str(exc).strip().splitlines()[0]}"]) from None
 
 
 @dataclass(frozen=True)
