@@ -35,24 +35,37 @@ def test_exact_knowledge_through_the_controller_model_reproduces_the_plain_run_b
     assert summarize(simulate(believed)).model_mismatch == {}
 
 
+class AtRest:
+    """MuJoCo's terms of a scene at a trace's final state: H, C and planar Jacobians."""
+
+    def __init__(self, cfg, trace):
+        self.model = build_model(cfg)
+        self.data = mujoco.MjData(self.model)
+        self.ix = ix = SceneIndex.of(self.model)
+        self.data.qpos[ix.qpos_b], self.data.qpos[ix.qpos_a] = trace["leader_q"][-1], trace["follower_q"][-1]
+        mujoco.mj_forward(self.model, self.data)
+        self.M = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, self.M)
+
+    def jacobian(self, site, dofs):
+        jp, jr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+        mujoco.mj_jacSite(self.model, self.data, jp, jr, site)
+        return np.vstack([jp[:2], jr[2:]])[:, dofs]
+
+    def mobility(self, site, dofs):
+        """J H^-1 J^T of an arm at a site."""
+        J = self.jacobian(site, dofs)
+        return J @ np.linalg.solve(self.M[dofs, dofs], J.T)
+
+
 def _steady_force_theory(cfg, trace):
     """F at rest = K_pf^-1 K_pp J_g H_b*^-1 (C_b* - C_b*_est), from both models at the final state."""
-    def terms(scene_cfg):
-        model = build_model(scene_cfg)
-        data = mujoco.MjData(model)
-        ix = SceneIndex.of(model)
-        data.qpos[ix.qpos_b], data.qpos[ix.qpos_a] = trace["leader_q"][-1], trace["follower_q"][-1]
-        mujoco.mj_forward(model, data)
-        M = np.zeros((model.nv, model.nv))
-        mujoco.mj_fullM(model, data, M)
-        jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-        mujoco.mj_jacSite(model, data, jp, jr, ix.site_grasp)
-        return M[ix.dof_b, ix.dof_b], data.qfrc_bias[ix.dof_b].copy(), np.vstack([jp[:2], jr[2:]])[:, ix.dof_b]
-
-    _, C_true, _ = terms(cfg)
-    H_est, C_est, J_g = terms(cfg.model_copy(update={"scene": cfg.controller_model}))
+    plant, belief = AtRest(cfg, trace), AtRest(cfg.model_copy(update={"scene": cfg.controller_model}), trace)
+    b = belief.ix.dof_b
+    gravity_error = plant.data.qfrc_bias[b] - belief.data.qfrc_bias[b]
+    J_g = belief.jacobian(belief.ix.site_grasp, b)
     kpp, kpf = np.array(cfg.controller_model.gripper_stiffness), np.array(cfg.follower.kp)
-    return kpp / kpf * (J_g @ np.linalg.solve(H_est, C_true - C_est))
+    return kpp / kpf * (J_g @ np.linalg.solve(belief.M[b, b], gravity_error))
 
 
 def test_an_object_mass_error_leaves_the_force_theory_predicts():
@@ -77,22 +90,9 @@ def test_a_biased_sensor_shifts_the_regulated_force_as_theory_predicts():
     bias = np.array([0.8, -0.6, 0.1])
     cfg = load_config(None, [*DECOUPLED, f"sensing.force_bias={bias.tolist()}"])
     trace = simulate(cfg).trace
-    model = build_model(cfg)
-    data = mujoco.MjData(model)
-    ix = SceneIndex.of(model)
-    data.qpos[ix.qpos_b], data.qpos[ix.qpos_a] = trace["leader_q"][-1], trace["follower_q"][-1]
-    mujoco.mj_forward(model, data)
-    M = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, M)
-    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-
-    def mobility(site, dofs):  # J H^-1 J^T of an arm at a site
-        mujoco.mj_jacSite(model, data, jp, jr, site)
-        J = np.vstack([jp[:2], jr[2:]])[:, dofs]
-        return J @ np.linalg.solve(M[dofs, dofs], J.T)
-
+    rest = AtRest(cfg, trace)
     gain = np.diag(np.array(cfg.scene.gripper_stiffness) / np.array(cfg.follower.kp))
-    A = gain @ (mobility(ix.site_grasp, ix.dof_b) + mobility(ix.site_ee_a, ix.dof_a))
+    A = gain @ (rest.mobility(rest.ix.site_grasp, rest.ix.dof_b) + rest.mobility(rest.ix.site_ee_a, rest.ix.dof_a))
     np.testing.assert_allclose(trace["force"][-1], (A - np.eye(3)) @ bias, atol=2e-3)
     np.testing.assert_allclose(trace["force_meas"][-1], trace["force"][-1] + bias, atol=1e-12)
 
