@@ -26,7 +26,7 @@ from twoarm_mj.runner import simulate
 
 
 def cli_wall(config: str, out: Path, recording: bool) -> float:
-    cmd = [sys.executable, "-m", "twoarm_mj", "run", config, "--out", str(out)]
+    cmd = [sys.executable, "-m", "twoarm_mj", "run", config, "--out", str(out), "--force"]
     if not recording:
         cmd.append("--no-recording")
     t0 = time.perf_counter()

@@ -158,12 +158,21 @@ def test_yaml_tags_are_not_executed(tmp_path):
     assert res.exit_code == 2 and "not valid YAML" in res.stderr and not marker.exists()
 
 
+def _wait_until_simulating(pid: int) -> None:
+    """Imports and set-up take about a second of CPU; past 3 s of CPU the loop is running."""
+    psutil = pytest.importorskip("psutil")
+    proc, deadline = psutil.Process(pid), time.monotonic() + 60
+    while proc.cpu_times().user + proc.cpu_times().system < 3.0:
+        assert time.monotonic() < deadline, "the run never got going"
+        time.sleep(0.1)
+
+
 def test_sigint_stops_a_run_cleanly_and_keeps_a_complete_marked_folder(tmp_path, root):
     out = tmp_path / "long"
     proc = subprocess.Popen([sys.executable, "-m", "twoarm_mj", "run", str(root / "configs/fig3_critical.yaml"),
                              "--out", str(out), "--set", "sim.duration=600"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)  # imports, then well into the simulation
+    _wait_until_simulating(proc.pid)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr

@@ -47,7 +47,10 @@ def _guard(fn: Callable[[], None]) -> None:
     except UserFacingError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(1) from None
-    except (typer.Exit, KeyboardInterrupt):
+    except KeyboardInterrupt:  # outside a simulation loop, which handles its own
+        typer.echo("interrupted: nothing written", err=True)
+        raise typer.Exit(130) from None
+    except typer.Exit:
         raise
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         if os.environ.get("TWOARM_MJ_DEBUG"):
