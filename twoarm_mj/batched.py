@@ -38,7 +38,7 @@ from twoarm_mj.follower import feedforward, follower_torque
 from twoarm_mj.kinematics import initial_state, leader_ik, tip_along
 from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
 from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary
-from twoarm_mj.runner import (_BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, NEAR_SINGULAR, NON_FINITE, VELOCITY,
+from twoarm_mj.runner import (BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, NEAR_SINGULAR, NON_FINITE, VELOCITY,
                               Divergence, divergence_reason)
 from twoarm_mj.scene import SceneIndex, build_model
 from twoarm_mj.trajectory import cubic
@@ -93,7 +93,7 @@ def _point_velocity(cvel: np.ndarray, point: np.ndarray, com: np.ndarray) -> np.
 
 def _mujoco_warning(warning: np.ndarray, warn0: np.ndarray) -> str | None:
     """The single run's text for MuJoCo's warning counters (mjNWARNING, [lastinfo, number])."""
-    for w, what in _BAD_WARNINGS.items():
+    for w, what in BAD_WARNINGS.items():
         if warning[w, 1] > warn0[w]:
             return f"MuJoCo warning: {what} at dof {warning[w, 0]}"
     return None

@@ -1,14 +1,19 @@
 """The runner: the paper's closed loop stepped in MuJoCo, with divergence detection.
 
-Each control step (every physics step, zero-order hold over it):
+Each control step (every ``sim.control_period``, by default every physics step; the torques
+are held in between):
 
 1. ``mj_fwdPosition`` + ``mj_fwdVelocity`` bring kinematics, the mass matrix, ``qfrc_bias``
    and ``cdof_dot`` to the current state (after an RK4 ``mj_step`` they describe the last
    substep, not the new state);
-2. :class:`~twoarm_mj.dynamics.Terms` reads H, C, J, J', F, F' from mjData;
-3. the leader law (Eqs. 8-10) and the follower law (Eqs. 15-17) give the torques, to which
-   the configured disturbances D_b(t), D_a(t) are added (precomputed for all steps);
-4. the row is recorded and ``mj_step`` advances the physics.
+2. :class:`~twoarm_mj.dynamics.Terms` reads H, C, J, J', F, F' from mjData; with a
+   ``controller_model`` the controllers read H, C, J, J' from their own model at the measured
+   state instead, and F through the sensor model of :mod:`twoarm_mj.sensing`;
+3. the leader law (Eqs. 8-10) and the follower law (Eqs. 15-17) give the torques, clipped by
+   any torque limits, to which the disturbances D_b(t), D_a(t) are added (precomputed);
+4. the row is recorded and ``mj_step`` advances the physics by the control period.
+
+Ctrl-C (SIGINT) ends the loop cleanly: the rows done so far are returned, marked interrupted.
 
 Divergence is never reset silently: the MJCF disables MuJoCo's auto-reset, and the run stops
 at the first of: a MuJoCo warning (bad qpos/qvel/qacc/ctrl), a non-finite state or torque, a
@@ -41,7 +46,7 @@ from twoarm_mj.trajectory import cubic
 
 __all__ = ["Divergence", "RunResult", "simulate", "Simulation"]
 
-_BAD_WARNINGS = {
+BAD_WARNINGS = {
     mujoco.mjtWarning.mjWARN_BADQPOS: "bad qpos (NaN, Inf or huge)",
     mujoco.mjtWarning.mjWARN_BADQVEL: "bad qvel (NaN, Inf or huge)",
     mujoco.mjtWarning.mjWARN_BADQACC: "bad qacc (NaN, Inf or huge)",
@@ -186,7 +191,7 @@ class Simulation:
 
 
 def _warnings(d: mujoco.MjData) -> dict:
-    return {w: d.warning[w].number for w in _BAD_WARNINGS}
+    return {w: d.warning[w].number for w in BAD_WARNINGS}
 
 
 def _mujoco_reason(d: mujoco.MjData, warn0: dict) -> str | None:
@@ -195,7 +200,7 @@ def _mujoco_reason(d: mujoco.MjData, warn0: dict) -> str | None:
     With auto-reset disabled such a warning always leaves a NaN, Inf or |x| > 1e10 in the
     state, which :func:`_check` sees at the next step; the counters are read only then.
     """
-    for w, what in _BAD_WARNINGS.items():
+    for w, what in BAD_WARNINGS.items():
         if d.warning[w].number > warn0[w]:
             return f"MuJoCo warning: {what} at dof {d.warning[w].lastinfo}"
     return None
