@@ -5,8 +5,9 @@
 Two measures, best of R each, interleaved:
 - end to end: the wall time of ``twoarm-mj run CONFIG`` with the recording against the same
   command with ``--no-recording`` (what a user waits for: start-up, simulation, all files);
-- in process: ``simulate`` + ``write_run`` with the recording against without, after a warm-up
-  run (what a script that records many runs pays per run).
+- in process: best ``simulate`` + best ``write_run`` with the recording, against the same
+  without it, after a warm-up (what a script that records many runs pays per run; timing the
+  parts apart keeps the simulation's own jitter out of the ratio).
 Also prints the size of the fig3 ``recording.rrd``.
 """
 
@@ -34,9 +35,9 @@ def cli_wall(config: str, out: Path, recording: bool) -> float:
     return time.perf_counter() - t0
 
 
-def in_process(cfg, out: Path, recording: bool) -> float:
+def timed(fn) -> float:
     t0 = time.perf_counter()
-    write_run(simulate(cfg), out, recording=recording)
+    fn()
     return time.perf_counter() - t0
 
 
@@ -48,13 +49,17 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp())
     try:
         cfg = load_config(args.config)
-        in_process(cfg, tmp / "warm", True)
+        result = simulate(cfg)
+        write_run(result, tmp / "warm", recording=True)
         ends = {True: [], False: []}
-        ins = {True: [], False: []}
+        writes = {True: [], False: []}
+        sims = []
         for _ in range(args.repeat):
+            sims.append(timed(lambda: simulate(cfg)))
             for rec in (False, True):
                 ends[rec].append(cli_wall(args.config, tmp / f"cli{rec}", rec))
-                ins[rec].append(in_process(cfg, tmp / f"ip{rec}", rec))
+                writes[rec].append(timed(lambda: write_run(result, tmp / f"ip{rec}", recording=rec)))
+        ins = {rec: [min(sims) + min(writes[rec])] for rec in (False, True)}
         size = (tmp / "cliTrue" / "recording.rrd").stat().st_size
         print(f"{args.config}: best of {args.repeat}")
         print(f"end to end   {min(ends[False]):.3f} s without, {min(ends[True]):.3f} s with recording, "

@@ -149,3 +149,15 @@ def test_bad_sweep_files_exit_2_with_the_problem(tmp_path, root, content, messag
     assert res.exit_code == 2, res.output
     assert message in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_streamed_lambda_2_equals_the_single_run_analysis():
+    from twoarm_mj.analysis import evaluate
+
+    sets = [["follower.law=decoupled", *HEAVY], ["follower.law=decoupled", *HEAVY,
+                                                 "disturbance.leader=[{kind: sine, amplitude: [5, 2, 1], frequency: 2}]"]]
+    cfgs = [load_config(None, [*s, "sim.duration=0.8"]) for s in sets]
+    batch = BatchedRun(cfgs)
+    batch.run()
+    for cfg, lam2 in zip(cfgs, batch.lambda_2):
+        assert math.isclose(lam2, evaluate(simulate(cfg)).stability.lambda_2, rel_tol=1e-9)

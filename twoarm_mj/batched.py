@@ -13,8 +13,15 @@ lengths, stiffness, bases and gravity may differ per point. Each control step:
    (the formulas of ``mj_jac`` and ``mj_jacDot``; a test checks them against ``mj_jacSite``
    and ``mj_jacDot``);
 3. :mod:`twoarm_mj.leader` and :mod:`twoarm_mj.follower` give the torques, unchanged;
-4. per-point aggregates (peaks, last time outside each settling band, divergence) are
-   updated in place: memory is O(points), never O(points x steps).
+4. per-point aggregates (peaks, last time outside each settling band, divergence, and the
+   lambda_2 of the stability test) are updated in place: memory is O(points), never
+   O(points x steps).
+
+lambda_2 (Eq. 19, :mod:`twoarm_mj.lyapunov`) is streamed: Q comes from the same terms the laws
+use, which under an exact model is the physics' own X'' + C X' + G X (the closed loops of
+notes/control-laws.md), and Q(t,0,0) from :func:`twoarm_mj.error_system.desired_motion_q`,
+computed once per distinct scene, task, law and disturbance (a gain sweep has one). Rows where
+||X|| + ||Y|| is below NOISE_FLOOR of its running peak are left out.
 
 A point's summary equals the single run's to about 1e-12, not bit for bit: the Jacobians
 come from cdof rather than ``mj_jacSite``, and H_b*^-1 J_g^T F from LAPACK rather than
@@ -23,6 +30,7 @@ MuJoCo's factorisation, which rounds differently.
 
 from __future__ import annotations
 
+import json
 import math
 import time as _time
 from typing import Callable, Sequence
@@ -35,7 +43,9 @@ from twoarm_mj.config import Config
 from twoarm_mj.disturbance import disturbance_series
 from twoarm_mj.errors import ConfigError
 from twoarm_mj.follower import feedforward, follower_torque
+from twoarm_mj.error_system import desired_motion_q
 from twoarm_mj.kinematics import initial_state, leader_ik, tip_along
+from twoarm_mj.lyapunov import NOISE_FLOOR
 from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
 from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary
 from twoarm_mj.runner import (BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, NEAR_SINGULAR, NON_FINITE, VELOCITY,
@@ -46,6 +56,7 @@ from twoarm_mj.trajectory import cubic
 __all__ = ["BatchedRun", "layout_key", "planar_jacobians"]
 
 _WINDOW = 500  # steps of disturbance signals generated at a time (O(points x window) memory)
+_Q0_BUDGET = 256 * 2**20  # bytes of Q(t,0,0) series kept for streaming lambda_2
 
 
 def layout_key(cfg: Config) -> tuple:
@@ -155,6 +166,28 @@ class BatchedRun:
         self.origin_b = stack(lambda c: (c.scene.leader_base.x, c.scene.leader_base.y))
         self.half_object = stack(lambda c: c.scene.object.length / 2)
         self.disturbed = any(c.disturbance.leader or c.disturbance.follower for c in self.configs)
+        self._desired_motion_terms(models)
+        self.lambda_2 = np.full(n, np.nan)
+
+    def _desired_motion_terms(self, models) -> None:
+        """Q(t,0,0) for every row, once per distinct (scene, task, law, disturbance)."""
+        keys, self.q0_group, firsts = {}, np.zeros(len(self.configs), np.int64), []
+        for i, c in enumerate(self.configs):
+            key = json.dumps([c.scene.model_dump(mode="json"), c.task.model_dump(mode="json"),
+                              c.disturbance.model_dump(mode="json")], sort_keys=True)
+            if key not in keys:
+                keys[key] = len(firsts)
+                firsts.append(i)
+            self.q0_group[i] = keys[key]
+        if len(firsts) * self.steps * 6 * 8 > _Q0_BUDGET:
+            self.q0 = None  # too many distinct desired motions to keep: lambda_2 is not streamed
+            return
+        ix = self.index
+        self.q0 = np.stack([desired_motion_q(
+            self.configs[i], models[i], ix, self.times,
+            disturbance_series(self.configs[i].disturbance, "leader", self.times),
+            disturbance_series(self.configs[i].disturbance, "follower", self.times), grid_step=0.005)
+            for i in firsts])
 
     def _disturbances(self, k0: int) -> tuple[np.ndarray, np.ndarray]:
         """D_b, D_a (n, window, 3) for steps k0 .. k0 + window, from the single run's function."""
@@ -183,6 +216,7 @@ class BatchedRun:
         code = np.zeros(n, np.int64)
         code_value = np.zeros(n)
         det0 = None
+        peak = np.zeros(n)  # running peak of ||X|| + ||Y||
         max_f, max_track, max_joint = np.full(n, -np.inf), np.full(n, -np.inf), np.full(n, -np.inf)
         last_f = np.full(n, -1)
         last_p = np.full(n, -1)
@@ -220,6 +254,12 @@ class BatchedRun:
             with np.errstate(all="ignore"):
                 tau_a = follower_torque(H_a, bias[:, dof_a], J_a, Jd_a, qd_a, F, Fd, a_ff, self.kpp, self.kpf,
                                         self.kdf)
+                if self.q0 is not None:
+                    d_b = d_a = None
+                    if self.disturbed:
+                        d_b, d_a = d_b_win[:, k % _WINDOW], d_a_win[:, k % _WINDOW]
+                    ratio, peak = self._lambda_2_row(k, e, e_dot, F, Fd, react, a_ff, u_b, qd_b, J_g, Jd_g, J_a,
+                                                     H_b, H_a, d_b, d_a, peak)
             # aggregates of row k for the points still running
             f_norm = np.linalg.norm(F, axis=1)
             tip, a3 = tip_along(q_d, self.lengths, self.origin_b, self.yaw_b)  # desired object centre
@@ -232,6 +272,8 @@ class BatchedRun:
             last_f[a & ~(f_norm <= self.band)] = k
             last_p[a & ~(track <= POSITION_BAND)] = k
             final_f[a], final_track[a] = f_norm[a], track[a]
+            if self.q0 is not None:
+                self.lambda_2[a] = np.fmax(self.lambda_2[a], ratio[a])
             done[a] = k + 1
             new = self._check(qpos, qvel, F, tau_b, tau_a, det, det0, code, code_value) & a
             alive = a & ~new
@@ -254,6 +296,22 @@ class BatchedRun:
         return [self._summary(i, done[i], code[i], code_value[i], warned[i], max_f[i], final_f[i], last_f[i],
                               last_p[i], max_track[i], final_track[i], max_joint[i], wall / n)
                 for i in range(n)]
+
+    def _lambda_2_row(self, k, e, e_dot, F, Fd, react, a_ff, u_b, qd_b, J_g, Jd_g, J_a, H_b, H_a, d_b, d_a, peak):
+        """||Q - Q(t,0,0)|| / (||X|| + ||Y||) of row k (NaN below the noise floor), new peak."""
+        mv = lambda A, x: (A @ x[..., None])[..., 0]  # noqa: E731
+        q_e = react.copy()
+        q_f = self.kpp * (a_ff - mv(J_g, u_b + react) - mv(Jd_g, qd_b))
+        if d_b is not None:  # the disturbances' share (notes/control-laws.md)
+            hb = np.linalg.solve(H_b, d_b[..., None])[..., 0]
+            q_e += hb
+            q_f += self.kpp * (mv(J_a, np.linalg.solve(H_a, d_a[..., None])[..., 0]) - mv(J_g, hb))
+        dq = np.hstack([q_e, q_f]) - self.q0[self.q0_group, k]
+        scale = np.hypot(np.linalg.norm(e, axis=1), np.linalg.norm(F, axis=1)) + \
+            np.hypot(np.linalg.norm(e_dot, axis=1), np.linalg.norm(Fd, axis=1))
+        peak = np.fmax(peak, scale)
+        ratio = np.where(scale > NOISE_FLOOR * peak, np.linalg.norm(dq, axis=1) / scale, np.nan)
+        return ratio, peak
 
     def _check(self, qpos, qvel, F, tau_b, tau_a, det, det0, code, value) -> np.ndarray:
         """Mark points that diverge at this row (the single run's checks, in its order)."""

@@ -30,7 +30,7 @@ from twoarm_mj.runner import RunResult
 from twoarm_mj.scene import SceneIndex, build_spec
 from twoarm_mj.trajectory import cubic
 
-__all__ = ["ErrorSystem", "reconstruct"]
+__all__ = ["ErrorSystem", "reconstruct", "desired_motion_q"]
 
 _SENSORS = (("acc_a", "framelinacc", "follower_ee"), ("acc_g", "framelinacc", "grasp"),
             ("alpha_a", "frameangacc", "follower_ee"), ("alpha_g", "frameangacc", "grasp"))
@@ -85,7 +85,7 @@ def _accelerations(model: mujoco.MjModel, ix: SceneIndex, result: RunResult) -> 
     return qacc[:, ix.dof_b].copy(), rel
 
 
-def _desired_motion_q(cfg: Config, model: mujoco.MjModel, ix: SceneIndex, times: np.ndarray,
+def desired_motion_q(cfg: Config, model: mujoco.MjModel, ix: SceneIndex, times: np.ndarray,
                       dist_b: np.ndarray, dist_a: np.ndarray, grid_step: float) -> np.ndarray:
     """Q(t, 0, 0) (N, 6) on the desired motion.
 
@@ -161,6 +161,6 @@ def reconstruct(result: RunResult, *, grid_step: float = 0.005) -> ErrorSystem:
     Xdd = np.hstack([qacc_b - qdd_d, kpp * rel_acc])
     C = np.concatenate([cfg.leader.kd, cfg.follower.kd])
     G = np.concatenate([cfg.leader.kp, cfg.follower.kp])
-    Q0 = _desired_motion_q(cfg, model, ix, times, tr["dist_leader"], tr["dist_follower"], grid_step)
+    Q0 = desired_motion_q(cfg, model, ix, times, tr["dist_leader"], tr["dist_follower"], grid_step)
     return ErrorSystem(times, X, Y, Xdd, Xdd + C * Y + G * X, Q0, C, G)
 

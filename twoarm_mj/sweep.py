@@ -17,8 +17,9 @@ scalar gain, and a value may itself be a list). Points that share a layout
 (:func:`twoarm_mj.batched.layout_key`) run as one :class:`~twoarm_mj.batched.BatchedRun` per
 chunk; a chunk's results are written to ``chunks/`` as soon as it finishes, so an interrupted
 sweep keeps them and ``--resume`` runs only the rest. ``results.parquet`` has one row per
-point: ``point``, the axis values, the summary metrics and verdict, and the gains-only
-constants of the stability test (Lambda_2 and friends).
+point: ``point``, the axis values, the summary metrics and verdict, and the stability test:
+the gains-only constants (``Lambda_2`` and friends), ``lambda_2`` streamed from the batch and
+``condition_holds``.
 """
 
 from __future__ import annotations
@@ -188,16 +189,21 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0) -> list[dict]:
         groups.setdefault(layout_key(cfg), []).append(i)
     rows: list[dict | None] = [None] * len(configs)
     for members in groups.values():
-        summaries = BatchedRun([configs[i] for i in members], nthread=nthread).run()
-        for i, summary in zip(members, summaries):
+        batch = BatchedRun([configs[i] for i in members], nthread=nthread)
+        summaries = batch.run()
+        for i, summary, lam2 in zip(members, summaries, batch.lambda_2):
             row = summary.to_dict()
-            row.pop("stability", None)
+            for key in ("stability", "model_mismatch"):
+                row.pop(key, None)
             row.update(_stability_constants(configs[i]))
+            row["lambda_2"] = None if np.isnan(lam2) else float(lam2)
+            row["condition_holds"] = None if np.isnan(lam2) else bool(lam2 < row["Lambda_2"])
             rows[i] = row
     return rows  # type: ignore[return-value]
 
 
-_RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "steps": pa.int64()}
+_RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "steps": pa.int64(),
+                 "saturated_steps": pa.int64(), "condition_holds": pa.bool_()}
 
 
 class Sweep:

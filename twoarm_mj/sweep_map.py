@@ -1,7 +1,8 @@
 """``map.png``: a sweep's stability map over its first two axes.
 
 Cells (a grid) or points (random samples) are coloured by the force settling time of the
-converged points; bounded points are grey, diverged ones red crosses. With one axis the map
+converged points; bounded points are grey, diverged ones red crosses; points that the
+stability condition lambda_2 < Lambda_2 certifies are outlined in black. With one axis the map
 is a strip; with more than two, the points are projected onto the first two.
 """
 
@@ -43,10 +44,18 @@ def write_map(table: pa.Table, keys: list[str], path: str | Path) -> None:
     ax.scatter(x[bounded], y[bounded], c="0.6", s=_size(len(x)), marker="s", label="bounded, not settled")
     div = verdict == "diverged"
     ax.scatter(x[div], y[div], c="#e00000", s=_size(len(x)) * 0.8, marker="x", label="diverged")
+    if "condition_holds" in table.column_names:
+        holds = np.asarray([bool(v) for v in table.column("condition_holds").to_pylist()])
+        if holds.any():
+            ax.scatter(x[holds], y[holds], facecolors="none", edgecolors="black", s=_size(len(x)) * 1.6,
+                       marker="s", linewidths=1.2, label="Lambda_2 condition holds (certified)")
+        certified = f"\nthe stability condition lambda_2 < Lambda_2 certifies {holds.sum()}"
+    else:
+        certified = ""
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1] if len(keys) > 1 else "")
     counts = ", ".join(f"{(verdict == v).sum()} {v}" for v in ("converged", "bounded", "diverged"))
-    ax.set_title(f"Stability map over {len(verdict)} points: {counts}", fontsize="medium")
+    ax.set_title(f"Stability map, {len(verdict)} points: {counts}{certified}", fontsize="medium")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize="small", frameon=False)
     ax.grid(True, alpha=0.3)
     tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
