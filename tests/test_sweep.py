@@ -7,6 +7,7 @@ import math
 
 import mujoco
 import numpy as np
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 import yaml
@@ -123,6 +124,21 @@ def test_sweep_writes_results_and_map_and_resume_runs_only_what_is_missing(tmp_p
     resumed = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(out), "--resume"])
     assert resumed.exit_code == 0 and "3 run in" in resumed.stdout
     assert _results(out).equals(table)
+
+
+def test_decimated_traces_only_when_asked_and_equal_to_the_single_run(tmp_path, root):
+    sweep = tmp_path / "t.yaml"
+    sweep.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"), "set": ["sim.duration=0.2"],
+                                     "grid": {"follower.kd": [30, 60]}, "trace_every": 50}, sort_keys=False))
+    assert runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(tmp_path / "o")]).exit_code == 0
+    traces = pq.read_table(tmp_path / "o" / "traces" / "chunk-00000.parquet")
+    assert traces.num_rows == 2 * 8  # 400 steps, every 50th, two points
+    one = traces.filter(pc.equal(traces.column("point"), 1))
+    single = simulate(load_config(root / "configs/fig3_critical.yaml", ["sim.duration=0.2", "follower.kd=60"])).trace
+    np.testing.assert_allclose(one.column("force_y").to_numpy(), single["force_y"][::50], rtol=1e-9, atol=1e-12)
+    _sweep_file(tmp_path, root)
+    plain = runner.invoke(cli.app, ["sweep", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "p")])
+    assert plain.exit_code == 0 and not (tmp_path / "p" / "traces").exists()
 
 
 def test_the_dask_engine_gives_the_local_engines_results(tmp_path, root):

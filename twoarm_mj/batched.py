@@ -102,6 +102,21 @@ def _point_velocity(cvel: np.ndarray, point: np.ndarray, com: np.ndarray) -> np.
                          w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]], axis=1)
 
 
+def _decimated(kept: list, times: np.ndarray, period: float) -> dict[str, np.ndarray]:
+    """Columns of the decimated rows: point (index in the batch), step, time, F, E, tracking error."""
+    if not kept:
+        return {}
+    points = np.concatenate([p for p, *_ in kept])
+    steps = np.concatenate([np.full(len(p), k) for p, k, *_ in kept])
+    F = np.concatenate([f for _, _, f, _, _ in kept])
+    E = np.concatenate([e for _, _, _, e, _ in kept])
+    out = {"point": points, "step": steps, "time": times[steps]}
+    out.update({f"force_{a}": F[:, i] for i, a in enumerate(("x", "y", "phi"))})
+    out.update({f"error_q{i + 1}": E[:, i] for i in range(3)})
+    out["tracking_error"] = np.concatenate([t for *_, t in kept])
+    return out
+
+
 def _mujoco_warning(warning: np.ndarray, warn0: np.ndarray) -> str | None:
     """The single run's text for MuJoCo's warning counters (mjNWARNING, [lastinfo, number])."""
     for w, what in BAD_WARNINGS.items():
@@ -116,9 +131,11 @@ class BatchedRun:
     Args:
         configs: the points' configs, all with the same :func:`layout_key`.
         nthread: the batch's threads (0: all CPUs).
+        trace_every: keep every n-th row of each point's force, joint error and tracking error
+            in ``self.decimated`` (0: none; memory O(points x steps / n)).
     """
 
-    def __init__(self, configs: Sequence[Config], *, nthread: int = 0):
+    def __init__(self, configs: Sequence[Config], *, nthread: int = 0, trace_every: int = 0):
         if not configs:
             raise ValueError("a batch needs at least one config")
         keys = {layout_key(c) for c in configs}
@@ -168,6 +185,8 @@ class BatchedRun:
         self.disturbed = any(c.disturbance.leader or c.disturbance.follower for c in self.configs)
         self._desired_motion_terms(models)
         self.lambda_2 = np.full(n, np.nan)
+        self.trace_every = int(trace_every)
+        self.decimated: dict[str, np.ndarray] | None = None
 
     def _desired_motion_terms(self, models) -> None:
         """Q(t,0,0) for every row, once per distinct (scene, task, law, disturbance)."""
@@ -217,6 +236,7 @@ class BatchedRun:
         code_value = np.zeros(n)
         det0 = None
         peak = np.zeros(n)  # running peak of ||X|| + ||Y||
+        kept: list = []  # decimated rows, when asked
         max_f, max_track, max_joint = np.full(n, -np.inf), np.full(n, -np.inf), np.full(n, -np.inf)
         last_f = np.full(n, -1)
         last_p = np.full(n, -1)
@@ -272,6 +292,8 @@ class BatchedRun:
             last_f[a & ~(f_norm <= self.band)] = k
             last_p[a & ~(track <= POSITION_BAND)] = k
             final_f[a], final_track[a] = f_norm[a], track[a]
+            if self.trace_every and k % self.trace_every == 0:
+                kept.append((np.flatnonzero(a), k, F[a], e[a], track[a]))
             if self.q0 is not None:
                 self.lambda_2[a] = np.fmax(self.lambda_2[a], ratio[a])
             done[a] = k + 1
@@ -292,6 +314,8 @@ class BatchedRun:
         wall = _time.perf_counter() - start
         if progress is not None:
             progress(self.steps, self.steps)
+        if self.trace_every:
+            self.decimated = _decimated(kept, self.times, self.configs[0].sim.period)
         warned = [_mujoco_warning(b.warning[i], warn0[i]) for i in range(n)]
         return [self._summary(i, done[i], code[i], code_value[i], warned[i], max_f[i], final_f[i], last_f[i],
                               last_p[i], max_track[i], final_track[i], max_joint[i], wall / n)

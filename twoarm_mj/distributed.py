@@ -22,7 +22,7 @@ def dask_engine(address: str | None = None, *, workers: int = 2, nthread: int = 
     except ImportError:
         raise UserFacingError("--engine dask needs dask[distributed]: pip install 'twoarm-mj[distributed]'") from None
 
-    def engine(payload: list[list[dict]]):
+    def engine(payload: list[list[dict]], trace_every: int = 0):
         cluster = None
         if address is None:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True)
@@ -33,7 +33,8 @@ def dask_engine(address: str | None = None, *, workers: int = 2, nthread: int = 
                 cluster.close()
             raise UserFacingError(f"--address {address}: cannot reach a Dask scheduler ({exc})") from None
         try:
-            futures = {client.submit(run_chunk, chunk, nthread, pure=False): slot for slot, chunk in enumerate(payload)}
+            futures = {client.submit(run_chunk, chunk, nthread, trace_every, pure=False): slot
+                       for slot, chunk in enumerate(payload)}
             for future in as_completed(futures):
                 yield futures[future], future.result()
         finally:

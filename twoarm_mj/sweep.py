@@ -11,6 +11,7 @@ A sweep file::
     # random: {samples: 500, seed: 1, axes: {follower.kp: {uniform: [100, 2500]},
     #                                        scene.object.mass: {loguniform: [0.1, 5]}}}
     chunk: 256                              # points per batch
+    trace_every: 0                          # n > 0 keeps every n-th step in traces/
 
 Axis values are YAML values applied like ``--set`` (so ``leader.kp: [400, 900]`` sweeps the
 scalar gain, and a value may itself be a list). Points that share a layout
@@ -70,6 +71,7 @@ class SweepSpec(_Strict):
     grid: dict[str, Any] | None = Field(None, description="key: list of values, or {linspace|logspace: [a, b, n]}")
     random: RandomSpec | None = None
     chunk: int = Field(256, gt=0, description="points per batch")
+    trace_every: int = Field(0, ge=0, description="keep every n-th step of each point's force and errors (0: none)")
 
     @field_validator("grid")
     @classmethod
@@ -176,10 +178,14 @@ def _stability_constants(cfg: Config) -> dict[str, float]:
             "Lambda_2": k.Lambda_2}
 
 
-def run_chunk(config_dicts: list[dict], nthread: int = 0) -> list[dict]:
-    """Run one chunk of points (configs as plain dicts) as batches; one result row per point.
+def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0) -> tuple[list[dict], dict | None]:
+    """Run one chunk of points (configs as plain dicts) as batches.
 
     Module-level and free of state, so a Dask worker can run it as well as this process.
+
+    Returns:
+        (one result row per point, the decimated traces as columns or None); the traces'
+        ``point`` is the index within the chunk.
     """
     from twoarm_mj.batched import BatchedRun, layout_key
 
@@ -188,9 +194,14 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0) -> list[dict]:
     for i, cfg in enumerate(configs):
         groups.setdefault(layout_key(cfg), []).append(i)
     rows: list[dict | None] = [None] * len(configs)
+    traces: list[dict] = []
     for members in groups.values():
-        batch = BatchedRun([configs[i] for i in members], nthread=nthread)
+        batch = BatchedRun([configs[i] for i in members], nthread=nthread, trace_every=trace_every)
         summaries = batch.run()
+        if batch.decimated:
+            local = dict(batch.decimated)
+            local["point"] = np.asarray(members)[local["point"]]
+            traces.append(local)
         for i, summary, lam2 in zip(members, summaries, batch.lambda_2):
             row = summary.to_dict()
             for key in ("stability", "model_mismatch"):
@@ -199,7 +210,8 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0) -> list[dict]:
             row["lambda_2"] = None if np.isnan(lam2) else float(lam2)
             row["condition_holds"] = None if np.isnan(lam2) else bool(lam2 < row["Lambda_2"])
             rows[i] = row
-    return rows  # type: ignore[return-value]
+    trace = {k: np.concatenate([t[k] for t in traces]) for k in traces[0]} if traces else None
+    return rows, trace  # type: ignore[return-value]
 
 
 _RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "steps": pa.int64(),
@@ -238,7 +250,16 @@ class Sweep:
     def _resolved(self) -> dict:
         return {"sweep": self.spec.model_dump(mode="json"), "points": len(self.points), "axes": self.keys}
 
-    def write_chunk(self, c: int, rows: list[dict]) -> None:
+    def write_chunk(self, c: int, rows: list[dict], trace: dict | None = None) -> None:
+        """A finished chunk's rows (and decimated traces): its trace first, so a chunk file
+        always has its trace beside it."""
+        if trace:
+            (self.out / "traces").mkdir(exist_ok=True)
+            columns = dict(trace)
+            columns["point"] = np.asarray(self.chunks[c])[columns["point"]]
+            tmp = self.out / "traces" / f".chunk-{c:05d}.tmp"
+            pq.write_table(pa.table(columns), tmp)
+            tmp.replace(self.out / "traces" / f"chunk-{c:05d}.parquet")
         table = self._table(self.chunks[c], rows)
         tmp = self._chunk_file(c).with_suffix(".tmp")
         pq.write_table(table, tmp)
@@ -266,8 +287,8 @@ class Sweep:
         """Run the pending chunks with ``engine`` and gather results.parquet."""
         pending = self.pending()
         payload = [[self.configs[i].model_dump(mode="json") for i in self.chunks[c]] for c in pending]
-        for slot, rows in engine(payload):
-            self.write_chunk(pending[slot], rows)
+        for slot, (rows, trace) in engine(payload, self.spec.trace_every):
+            self.write_chunk(pending[slot], rows, trace)
             if progress is not None:
                 progress(len(rows))
         return self.gather()
@@ -284,8 +305,8 @@ class Sweep:
 def local_engine(nthread: int = 0):
     """Chunks one after another in this process, each batch on MuJoCo's thread pool."""
 
-    def engine(payload: list[list[dict]]):
+    def engine(payload: list[list[dict]], trace_every: int = 0):
         for slot, chunk in enumerate(payload):
-            yield slot, run_chunk(chunk, nthread)
+            yield slot, run_chunk(chunk, nthread, trace_every)
 
     return engine
