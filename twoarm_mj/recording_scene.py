@@ -3,8 +3,8 @@ the interaction force, moving with the simulation.
 
 Geoms are grouped by shape (``scene/links``, ``scene/object``, ``scene/bases``), their sizes and
 colours logged once and their world poses sent per sample. Poses come from MuJoCo itself,
-``mj_kinematics`` replayed on the trace's joint positions after the run, (on ``mujoco.batch``, all samples at once), so the hot loop pays nothing
-for the 3-D view. The scene is sampled at ``SCENE_RATE`` (100 Hz, every 10 ms of
+``mj_kinematics`` replayed on the trace's joint positions after the run, so the hot loop pays
+nothing for the 3-D view. The scene is sampled at ``SCENE_RATE`` (100 Hz, every 10 ms of
 simulated time, plus the last row); the scalar series keep every step.
 
 The arrow ``/scene/force`` is the force the gripper applies to the object, +F (Eq. 13 and
@@ -16,7 +16,6 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import rerun as rr
-from mujoco import batch as mjbatch
 
 from twoarm_mj.runner import RunResult
 from twoarm_mj.scene import SceneIndex, build_model
@@ -64,15 +63,18 @@ def log_scene(rec: rr.RecordingStream, result: RunResult, indexes_for) -> None:
     n = len(rows)
     caps, boxes, cyls = (np.flatnonzero(model.geom_type == t) for t in
                          (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER))
-    # replay MuJoCo's kinematics on the recorded joints, all samples at once
-    replay = mjbatch.Batch(model, nsim=n, nthread=0)
-    replay.qpos[:, ix.qpos_b], replay.qpos[:, ix.qpos_a] = tr["leader_q"][rows], tr["follower_q"][rows]
-    fields = {name: replay.bind(name) for name in ("geom_xpos", "geom_xmat", "xquat", "site_xpos")}
-    replay.forward(stage=mujoco.mjtStage.mjSTAGE_POS)
-    geom_xpos = fields["geom_xpos"]
-    geom_axis = fields["geom_xmat"].reshape(n, -1, 3, 3)[:, :, :, 2]
-    body_quat = fields["xquat"]
-    grasp, tip = fields["site_xpos"][:, ix.site_grasp], fields["site_xpos"][:, ix.site_ee_a]
+    # replay MuJoCo's kinematics on the recorded joints (a plain loop: a few hundred samples
+    # cost less than setting up a Batch for them)
+    data = mujoco.MjData(model)
+    geom_xpos, geom_xmat = np.empty((n, model.ngeom, 3)), np.empty((n, model.ngeom, 9))
+    body_quat, sites = np.empty((n, model.nbody, 4)), np.empty((n, model.nsite, 3))
+    q_b, q_a = tr["leader_q"], tr["follower_q"]
+    for i, r in enumerate(rows):
+        data.qpos[ix.qpos_b], data.qpos[ix.qpos_a] = q_b[r], q_a[r]
+        mujoco.mj_kinematics(model, data)
+        geom_xpos[i], geom_xmat[i], body_quat[i], sites[i] = data.geom_xpos, data.geom_xmat, data.xquat, data.site_xpos
+    geom_axis = geom_xmat.reshape(n, -1, 3, 3)[:, :, :, 2]
+    grasp, tip = sites[:, ix.site_grasp], sites[:, ix.site_ee_a]
     geom_quat = _xyzw(_quat_mul(body_quat[:, model.geom_bodyid], model.geom_quat))  # (n, ngeom, 4)
     colours = [_rgba(c) for c in model.geom_rgba]
     index = indexes_for(rows)
