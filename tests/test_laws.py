@@ -139,3 +139,15 @@ def test_paper_law_closes_the_loop_of_eq17_along_the_trace():
     # measured ~0.1 % of the largest K_pf F (the zero-order hold); the decoupled law's own
     # trace leaves ~15 %, so the bound tells the two laws apart
     assert max(residual) < 0.003 * max(scale), (max(residual), max(scale))
+
+
+def test_the_closed_form_3x3_solve_and_determinant_match_lapack_and_refuse_singular_matrices():
+    from twoarm_mj.follower import det3, solve3
+
+    rng = np.random.default_rng(6)
+    for _ in range(200):
+        A, y = rng.normal(size=(3, 3)), rng.normal(size=3)
+        np.testing.assert_allclose(solve3(A, y), np.linalg.solve(A, y), rtol=1e-8, atol=1e-10)
+        assert math.isclose(det3(A), np.linalg.det(A), rel_tol=1e-9, abs_tol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError):
+        solve3(np.array([[1.0, 2, 3], [2, 4, 6], [0, 1, 1]]), np.ones(3))

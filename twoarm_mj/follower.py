@@ -28,7 +28,29 @@ def _mv(A, x):
 
 
 def _solve(A, b):
+    if A.ndim == 2:  # one 3x3 system: closed form, without np.linalg's per-call overhead
+        return solve3(A, b)
     return np.linalg.solve(A, b[..., None])[..., 0]
+
+
+def det3(A) -> float:
+    """Determinant of one 3x3 matrix, in closed form."""
+    (a, b, c), (d, e, f), (g, h, i) = A.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def solve3(A, y):
+    """x with A x = y for one 3x3 A, by the adjugate; LinAlgError if A is singular."""
+    (a, b, c), (d, e, f), (g, h, i) = A.tolist()
+    y0, y1, y2 = y.tolist()
+    c00, c01, c02 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * c00 + b * c01 + c * c02
+    if det == 0.0 or det != det:
+        raise np.linalg.LinAlgError("singular matrix")
+    x0 = (c00 * y0 + (c * h - b * i) * y1 + (b * f - c * e) * y2) / det
+    x1 = (c01 * y0 + (a * i - c * g) * y1 + (c * d - a * f) * y2) / det
+    x2 = (c02 * y0 + (b * g - a * h) * y1 + (a * e - b * d) * y2) / det
+    return np.array([x0, x1, x2])
 
 
 def feedforward(law: Law, reaction, J_g, Jd_g, u_b, qd_b):

@@ -36,7 +36,7 @@ import numpy as np
 from twoarm_mj.config import Config
 from twoarm_mj.disturbance import disturbance_series
 from twoarm_mj.dynamics import Terms
-from twoarm_mj.follower import feedforward, follower_torque
+from twoarm_mj.follower import det3, feedforward, follower_torque
 from twoarm_mj.kinematics import initial_state, leader_ik, leader_object_pose
 from twoarm_mj.leader import leader_acceleration, leader_torque
 from twoarm_mj.scene import SceneIndex, build_model
@@ -146,7 +146,7 @@ class Simulation:
                 e_dot = terms.qd_b - self.qd_des[k]
                 u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
                 tau_b = leader_torque(ctl.H_b, ctl.C_b, u_b)
-                det = float(np.linalg.det(ctl.J_a)) * self.det_scale
+                det = det3(ctl.J_a) * self.det_scale
                 try:
                     a_ff = feedforward(law, react, ctl.J_g, ctl.Jd_g, u_b, terms.qd_b)
                     tau_a = follower_torque(ctl.H_a, ctl.C_a, ctl.J_a, ctl.Jd_a, terms.qd_a, F, Fd, a_ff, kpp,
