@@ -2,9 +2,10 @@
 
     python bench/recording_overhead.py [--config configs/fig3_critical.yaml] [--repeat 5]
 
-Two measures, best of R each, interleaved:
-- end to end: the wall time of ``twoarm-mj run CONFIG`` with the recording against the same
-  command with ``--no-recording`` (what a user waits for: start-up, simulation, all files);
+Two measures, R of each, interleaved:
+- end to end: the median wall time of ``twoarm-mj run CONFIG`` with the recording against the
+  same command with ``--no-recording`` (what a user waits for: start-up, simulation, all
+  files; the median, as process start-up jitters by a few hundred ms on a shared machine);
 - in process: best ``simulate`` + best ``write_run`` with the recording, against the same
   without it, after a warm-up (what a script that records many runs pays per run; timing the
   parts apart keeps the simulation's own jitter out of the ratio).
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -62,8 +64,9 @@ def main() -> None:
         ins = {rec: [min(sims) + min(writes[rec])] for rec in (False, True)}
         size = (tmp / "cliTrue" / "recording.rrd").stat().st_size
         print(f"{args.config}: best of {args.repeat}")
-        print(f"end to end   {min(ends[False]):.3f} s without, {min(ends[True]):.3f} s with recording, "
-              f"ratio {min(ends[True]) / min(ends[False]):.3f}")
+        e_without, e_with = statistics.median(ends[False]), statistics.median(ends[True])
+        print(f"end to end   {e_without:.3f} s without, {e_with:.3f} s with recording (medians), "
+              f"ratio {e_with / e_without:.3f}")
         print(f"in process   {min(ins[False]):.3f} s without, {min(ins[True]):.3f} s with recording, "
               f"ratio {min(ins[True]) / min(ins[False]):.3f}")
         print(f"recording.rrd {size / 1e6:.2f} MB")
