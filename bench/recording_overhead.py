@@ -60,7 +60,7 @@ def main() -> None:
             sims.append(timed(lambda: simulate(cfg)))
             for rec in (False, True):
                 ends[rec].append(cli_wall(args.config, tmp / f"cli{rec}", rec))
-                writes[rec].append(timed(lambda: write_run(result, tmp / f"ip{rec}", recording=rec)))
+                writes[rec].append(timed(lambda rec=rec: write_run(result, tmp / f"ip{rec}", recording=rec)))
         ins = {rec: [min(sims) + min(writes[rec])] for rec in (False, True)}
         size = (tmp / "cliTrue" / "recording.rrd").stat().st_size
         print(f"{args.config}: best of {args.repeat}")

@@ -49,3 +49,8 @@ def test_readme_documents_every_config_key(root):
     readme = (root / "README.md").read_text()
     for key, default, meaning in config_reference():
         assert f"| `{key}` | {default} | {meaning} |" in readme, key
+
+
+def test_a_set_can_open_a_null_section():
+    cfg = load_config(None, ["controller_model.object.mass=0.45"])
+    assert cfg.controller_model.object.mass == 0.45 and cfg.controller_model.links == cfg.scene.links

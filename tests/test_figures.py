@@ -10,7 +10,6 @@ import urllib.request
 
 import matplotlib.image as mpimg
 import numpy as np
-import pytest
 from matplotlib.colors import to_rgb
 from typer.testing import CliRunner
 

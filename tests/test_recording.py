@@ -43,7 +43,7 @@ def test_every_series_equals_the_trace_sample_for_sample(fig3_recording):
     result, _, entities = fig3_recording
     tr = result.trace
     expected_t = np.arange(len(tr), dtype=np.int64) * 500_000  # integer nanoseconds, no float drift
-    for entity, (group, names, _) in SERIES.items():
+    for entity, (group, _, _) in SERIES.items():
         if f"/{entity}" not in entities:  # measured force and saturation: only when configured
             assert entity in ("force/F_measured", "torque/saturated_leader", "torque/saturated_follower")
             continue

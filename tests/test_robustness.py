@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -17,7 +16,7 @@ from typer.testing import CliRunner
 from twoarm_mj import cli
 from twoarm_mj.config import load_config
 from twoarm_mj.metrics import summarize
-from twoarm_mj.runner import Simulation, simulate
+from twoarm_mj.runner import simulate
 from twoarm_mj.scene import SceneIndex, build_model
 from twoarm_mj.trace import Trace
 

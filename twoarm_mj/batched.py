@@ -251,7 +251,7 @@ class BatchedRun:
             H[:, rows, cols] = M
             H[:, cols, rows] = M
             H_b, H_a = H[:, dof_b, dof_b], H[:, dof_a, dof_a]
-            q_b, q_a, qd_b, qd_a = qpos[:, ix.qpos_b], qpos[:, ix.qpos_a], qvel[:, dof_b], qvel[:, dof_a]
+            q_b, qd_b, qd_a = qpos[:, ix.qpos_b], qvel[:, dof_b], qvel[:, dof_a]
             p_a, p_g, p_o = site[:, ix.site_ee_a], site[:, ix.site_grasp], site[:, ix.site_object]
             c_b, c_a = com[:, root_b], com[:, root_a]
             J_g, Jd_g = planar_jacobians(cdof[:, dof_b], cdof_dot[:, dof_b], p_g, c_b,

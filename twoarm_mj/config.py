@@ -238,7 +238,9 @@ def apply_overrides(data: dict, sets: list[str]) -> dict:
             if last:
                 node[part] = value
                 break
-            child = node[part] if isinstance(node, list) else node.setdefault(part, {})
+            child = node[part] if isinstance(node, list) else node.get(part)
+            if child is None:  # a missing or null section (controller_model: null) starts empty
+                child = node[part] = {}
             if not isinstance(child, (dict, list)):
                 problems.append(f"--set {key}: '{'.'.join(parts[:depth + 1])}' is a value, not a section")
                 break
