@@ -14,7 +14,8 @@ import yaml
 from typer.testing import CliRunner
 
 from twoarm_mj import cli
-from twoarm_mj.batched import BatchedRun, _point_velocity, planar_jacobians
+from twoarm_mj.batched import BatchedRun
+from twoarm_mj.batched_terms import _point_velocity, planar_jacobians
 from twoarm_mj.config import load_config
 from twoarm_mj.metrics import summarize
 from twoarm_mj.runner import simulate
@@ -51,17 +52,23 @@ HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, 
 
 def test_a_batched_point_equals_its_single_run_to_1e_12():
     """Not bit for bit: Jacobians from cdof and LAPACK solves round differently from
-    mj_jacSite and MuJoCo's factorisation; the summaries agree to about 1e-12."""
+    mj_jacSite and MuJoCo's factorisation; the summaries agree to about 1e-12. Model error,
+    sensor bias, noise and filter, and torque limits included."""
     sets = [["follower.kd=12", "leader.kd=12"], [], ["follower.kp=100", "follower.kd=20"],  # fig4, fig3, diverging
             HEAVY, ["disturbance.follower=[{kind: noise, amplitude: 2, hold: 0.01}]",
                     "disturbance.leader=[{kind: decay, amplitude: [5, 2, 1], tau: 0.1, start: 0.2}]"],
-            ["scene.follower_base.x=3.1", "scene.gripper_stiffness=[150, 150, 60]", "task.move_time=0.6"]]
+            ["scene.follower_base.x=3.1", "scene.gripper_stiffness=[150, 150, 60]", "task.move_time=0.6"],
+            ["controller_model={object: {mass: 0.4}, gripper_stiffness: [120, 120, 90]}"],
+            ["sensing.force_noise=[0.5, 0.5, 0.05]", "sensing.force_bias=[0.3, -0.2, 0]", "sensing.seed=4"],
+            ["sensing.force_noise=[0.5, 0.5, 0.05]", "sensing.filter_tau=0.005"],
+            ["actuation.follower_torque_limit=[100, 60, 12]", "actuation.leader_torque_limit=[100, 50, 12]"]]
     cfgs = [load_config(None, [*s, "sim.duration=0.8"]) for s in sets]
     batched = BatchedRun(cfgs).run()
     for cfg, b in zip(cfgs, batched):
         s = summarize(simulate(cfg))
         assert (b.verdict, b.steps, b.reason, b.settling_time_force, b.settling_time_position) == \
             (s.verdict, s.steps, s.reason, s.settling_time_force, s.settling_time_position)
+        assert (b.saturated_steps, b.model_mismatch) == (s.saturated_steps, s.model_mismatch)
         for name in ("max_force_norm", "final_force_norm", "max_tracking_error", "final_tracking_error",
                      "max_joint_error"):
             assert math.isclose(getattr(b, name), getattr(s, name), rel_tol=1e-9, abs_tol=1e-12), name

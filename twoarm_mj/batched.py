@@ -7,12 +7,12 @@ lengths, stiffness, bases and gravity may differ per point. Each control step:
 1. the batch's persistent simulations sit at the position and velocity stages of their
    current state (``step(stage=mjSTAGE_VEL)``; the next step continues from them, so these
    stages cost nothing extra);
-2. the terms of :mod:`twoarm_mj.dynamics` are read from bound fields along the batch axis:
-   the mass matrix from ``M`` (CSR), ``qfrc_bias``, site positions, tendon lengths, and the
-   Jacobians and their derivatives from ``cdof``, ``cdof_dot``, ``cvel`` and ``subtree_com``
-   (the formulas of ``mj_jac`` and ``mj_jacDot``; a test checks them against ``mj_jacSite``
-   and ``mj_jacDot``);
-3. :mod:`twoarm_mj.leader` and :mod:`twoarm_mj.follower` give the torques, unchanged;
+2. the terms of :mod:`twoarm_mj.dynamics` are read from bound fields along the batch axis
+   (:mod:`twoarm_mj.batched_terms`); with a ``controller_model`` the controllers read theirs
+   from a second batch of their own models set to the measured state, and the force through
+   the batched sensor model of :mod:`twoarm_mj.sensing`;
+3. :mod:`twoarm_mj.leader` and :mod:`twoarm_mj.follower` give the torques, unchanged, clipped
+   by any torque limits;
 4. per-point aggregates (peaks, last time outside each settling band, divergence, and the
    lambda_2 of the stability test) are updated in place: memory is O(points), never
    O(points x steps).
@@ -30,6 +30,7 @@ MuJoCo's factorisation, which rounds differently.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time as _time
@@ -41,19 +42,20 @@ from mujoco import batch as mjbatch
 
 from twoarm_mj.config import Config
 from twoarm_mj.disturbance import disturbance_series
-from twoarm_mj.errors import ConfigError
 from twoarm_mj.follower import feedforward, follower_torque
 from twoarm_mj.error_system import desired_motion_q
 from twoarm_mj.kinematics import initial_state, leader_ik, tip_along
 from twoarm_mj.lyapunov import NOISE_FLOOR
 from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
-from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary
+from twoarm_mj.batched_terms import BatchTerms
+from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary, model_mismatch
 from twoarm_mj.runner import (BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, NEAR_SINGULAR, NON_FINITE, VELOCITY,
                               Divergence, divergence_reason)
 from twoarm_mj.scene import SceneIndex, build_model
+from twoarm_mj.sensing import BatchSensor, BatchTorqueLimits
 from twoarm_mj.trajectory import cubic
 
-__all__ = ["BatchedRun", "layout_key", "planar_jacobians"]
+__all__ = ["BatchedRun", "layout_key"]
 
 _WINDOW = 500  # steps of disturbance signals generated at a time (O(points x window) memory)
 _Q0_BUDGET = 256 * 2**20  # bytes of Q(t,0,0) series kept for streaming lambda_2
@@ -63,43 +65,6 @@ def layout_key(cfg: Config) -> tuple:
     """Points with equal keys can share one Batch."""
     steps = max(1, int(round(cfg.sim.duration / cfg.sim.period)))
     return (cfg.sim.timestep, cfg.sim.period, steps, cfg.sim.integrator.value, cfg.follower.law.value)
-
-
-def _cross_xy(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """x and y of a x b, for a (..., k, 3) and b (..., 3) broadcast over k."""
-    b = b[..., None, :]
-    return a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-
-
-def planar_jacobians(cdof, cdof_dot, point, com, pvel_lin):
-    """(J, J') of a point, planar rows (x, y, phi), from the point's dofs' cdof and cdof_dot.
-
-    Args:
-        cdof, cdof_dot: (n, k, 6) motion axes [ang; lin] of the k dofs moving the point, and
-            their time derivatives, about the root's subtree CoM ``com``.
-        point: (n, 3) the point in world coordinates.  com: (n, 3) the root's subtree CoM.
-        pvel_lin: (n, 3) the point's linear velocity.
-
-    Returns:
-        J, Jd: (n, 3, k), as mj_jac / mj_jacDot with rows x, y of jacp and z of jacr.
-    """
-    offset = point - com
-    ang, lin = cdof[..., :3], cdof[..., 3:]
-    cx, cy = _cross_xy(ang, offset)
-    J = np.stack([lin[..., 0] + cx, lin[..., 1] + cy, ang[..., 2]], axis=1)
-    d_ang, d_lin = cdof_dot[..., :3], cdof_dot[..., 3:]
-    ox, oy = _cross_xy(d_ang, offset)  # the motion axes turn
-    vx, vy = _cross_xy(ang, pvel_lin)  # the point moves
-    Jd = np.stack([d_lin[..., 0] + ox + vx, d_lin[..., 1] + oy + vy, d_ang[..., 2]], axis=1)
-    return J, Jd
-
-
-def _point_velocity(cvel: np.ndarray, point: np.ndarray, com: np.ndarray) -> np.ndarray:
-    """Linear velocity of a point of a body with com-based velocity cvel (n, 6)."""
-    w, v = cvel[:, :3], cvel[:, 3:]
-    r = point - com
-    return v + np.stack([w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1], w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2],
-                         w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]], axis=1)
 
 
 def _decimated(kept: list, times: np.ndarray, period: float) -> dict[str, np.ndarray]:
@@ -143,13 +108,6 @@ class BatchedRun:
             raise ValueError(f"configs of one batch must share timestep, steps, integrator and law, got {keys}")
         self.configs = list(configs)
         cfg0 = self.configs[0]
-        unsupported = [f"point {i}: {what}" for i, c in enumerate(self.configs) for what, used in (
-            ("sensing (noise, bias, filter)", c.sensing != type(c.sensing)()),
-            ("actuation (torque limits)", c.actuation != type(c.actuation)()),
-            ("controller_model (model error)", c.controller_model is not None)) if used]
-        if unsupported:
-            raise ConfigError([f"{u}: not supported in batched sweeps yet; run such points with `twoarm-mj run`"
-                               for u in unsupported[:5]])
         self.steps = layout_key(cfg0)[2]
         self.substeps = cfg0.sim.substeps
         self.law = cfg0.follower.law
@@ -183,6 +141,20 @@ class BatchedRun:
         self.origin_b = stack(lambda c: (c.scene.leader_base.x, c.scene.leader_base.y))
         self.half_object = stack(lambda c: c.scene.object.length / 2)
         self.disturbed = any(c.disturbance.leader or c.disturbance.follower for c in self.configs)
+        self.belief = self.belief_batch = None
+        if any(c.controller_model is not None for c in self.configs):
+            beliefs = [c if c.controller_model is None else c.model_copy(update={"scene": c.controller_model})
+                       for c in self.configs]
+            cmodels = [build_model(c) for c in beliefs]
+            self.belief_batch = mjbatch.Batch(cmodels[0], nsim=n, nthread=nthread, persistent=True)
+            self.belief_batch.set_models(cmodels)
+            self.belief = BatchTerms(self.belief_batch, cmodels[0],
+                                     np.array([c.scene.gripper_stiffness for c in beliefs], float),
+                                     np.array([cm.tendon_lengthspring[self.index.tendon_phi][0] for cm in cmodels]))
+        # streamed lambda_2 takes Q from the laws' terms, which is the physics only when the
+        # controllers know the plant and read its force as it is
+        self.exact = [c.controller_model is None and c.sensing == type(c.sensing)() and
+                      c.actuation == type(c.actuation)() for c in self.configs]
         self._desired_motion_terms(models)
         self.lambda_2 = np.full(n, np.nan)
         self.trace_every = int(trace_every)
@@ -218,18 +190,14 @@ class BatchedRun:
     def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 500) -> list[Summary]:
         """Run every point to its end or its divergence; one Summary per point, in order."""
         b, ix, m = self.batch, self.index, self.model
-        n, nv = b.nsim, m.nv
+        n = b.nsim
         ctrl = b.bind("ctrl")
         qpos, qvel = b.bind("qpos"), b.bind("qvel")
-        M, bias = b.bind("M"), b.bind("qfrc_bias")
-        cdof, cdof_dot, cvel = b.bind("cdof"), b.bind("cdof_dot"), b.bind("cvel")
-        com, site, ten = b.bind("subtree_com"), b.bind("site_xpos"), b.bind("ten_length")
-        rows = np.concatenate([np.repeat(np.arange(nv), m.M_rownnz)])
-        cols = m.M_colind
-        H = np.zeros((n, nv, nv))
-        dof_b, dof_a = ix.dof_b, ix.dof_a
-        root_b = m.body_rootid[ix.body_grasp]
-        root_a = m.body_rootid[ix.body_ee_a]
+        terms = BatchTerms(b, m, self.kpp, self.rest_phi)
+        sensor, limits = BatchSensor(self.configs, self.steps), BatchTorqueLimits(self.configs)
+        saturated = np.zeros(n, np.int64)
+        if self.belief is not None:
+            self.belief_batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
         alive = np.ones(n, bool)
         done = np.zeros(n, np.int64)  # rows recorded per point
         code = np.zeros(n, np.int64)
@@ -248,39 +216,39 @@ class BatchedRun:
             if k % _WINDOW == 0:
                 d_b_win, d_a_win = self._disturbances(k) if self.disturbed else (None, None)
             t = self.times[k]
-            H[:, rows, cols] = M
-            H[:, cols, rows] = M
-            H_b, H_a = H[:, dof_b, dof_b], H[:, dof_a, dof_a]
-            q_b, qd_b, qd_a = qpos[:, ix.qpos_b], qvel[:, dof_b], qvel[:, dof_a]
-            p_a, p_g, p_o = site[:, ix.site_ee_a], site[:, ix.site_grasp], site[:, ix.site_object]
-            c_b, c_a = com[:, root_b], com[:, root_a]
-            J_g, Jd_g = planar_jacobians(cdof[:, dof_b], cdof_dot[:, dof_b], p_g, c_b,
-                                         _point_velocity(cvel[:, ix.body_grasp], p_g, c_b))
-            J_a, Jd_a = planar_jacobians(cdof[:, dof_a], cdof_dot[:, dof_a], p_a, c_a,
-                                         _point_velocity(cvel[:, ix.body_ee_a], p_a, c_a))
-            F = np.empty((n, 3))
-            F[:, :2] = self.kpp[:, :2] * (p_a[:, :2] - p_g[:, :2])
-            F[:, 2] = self.kpp[:, 2] * (ten[:, ix.tendon_phi] - self.rest_phi)
-            Fd = self.kpp * ((J_a @ qd_a[..., None])[..., 0] - (J_g @ qd_b[..., None])[..., 0])
+            plant = terms.update()
+            q_b, qd_b, qd_a = plant.qpos[:, ix.qpos_b], plant.qd_b, plant.qd_a
+            p_o = plant.site[:, ix.site_object]
+            if self.belief is not None:  # the controllers' models at the measured state
+                self.belief_batch.qpos[:], self.belief_batch.qvel[:] = plant.qpos, plant.qvel
+                self.belief_batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+                ctl = self.belief.update()
+            else:
+                ctl = plant
+            F, Fd = sensor.read(k, plant.F, ctl.Fd) if sensor.active else (plant.F, ctl.Fd)
             q_d, qd_d, qdd_d = cubic(self.q_b0, self.q_goal, self.move_time, np.full(n, t))
             e, e_dot = q_b - q_d, qd_b - qd_d
             u_b = leader_acceleration(e, e_dot, qdd_d, self.kpb, self.kdb)
-            tau_b = leader_torque(H_b, bias[:, dof_b], u_b)
-            det = np.linalg.det(J_a) * self.det_scale
+            tau_b = leader_torque(ctl.H_b, ctl.C_b, u_b)
+            det = np.linalg.det(ctl.J_a) * self.det_scale
             if det0 is None:
                 det0 = det.copy()
-            react = reaction_acceleration(H_b, J_g, F)
-            a_ff = feedforward(self.law, react, J_g, Jd_g, u_b, qd_b)
+            react = reaction_acceleration(ctl.H_b, ctl.J_g, F)
+            a_ff = feedforward(self.law, react, ctl.J_g, ctl.Jd_g, u_b, qd_b)
             with np.errstate(all="ignore"):
-                tau_a = follower_torque(H_a, bias[:, dof_a], J_a, Jd_a, qd_a, F, Fd, a_ff, self.kpp, self.kpf,
+                tau_a = follower_torque(ctl.H_a, ctl.C_a, ctl.J_a, ctl.Jd_a, qd_a, F, Fd, a_ff, ctl.kpp, self.kpf,
                                         self.kdf)
+                if limits.active:
+                    tau_b, tau_a, n_b, n_a = limits.apply(tau_b, tau_a)
+                    saturated += alive & ((n_b > 0) | (n_a > 0))
                 if self.q0 is not None:
                     d_b = d_a = None
                     if self.disturbed:
                         d_b, d_a = d_b_win[:, k % _WINDOW], d_a_win[:, k % _WINDOW]
-                    ratio, peak = self._lambda_2_row(k, e, e_dot, F, Fd, react, a_ff, u_b, qd_b, J_g, Jd_g, J_a,
-                                                     H_b, H_a, d_b, d_a, peak)
+                    ratio, peak = self._lambda_2_row(k, e, e_dot, plant.F, plant.Fd, react, a_ff, u_b, qd_b, plant.J_g,
+                                                     plant.Jd_g, plant.J_a, plant.H_b, plant.H_a, d_b, d_a, peak)
             # aggregates of row k for the points still running
+            F = plant.F  # the aggregates and checks are on the true force, as in the single run
             f_norm = np.linalg.norm(F, axis=1)
             tip, a3 = tip_along(q_d, self.lengths, self.origin_b, self.yaw_b)  # desired object centre
             x_des = tip + self.half_object[:, None] * np.stack([np.cos(a3), np.sin(a3)], axis=-1)
@@ -296,6 +264,7 @@ class BatchedRun:
                 kept.append((np.flatnonzero(a), k, F[a], e[a], track[a]))
             if self.q0 is not None:
                 self.lambda_2[a] = np.fmax(self.lambda_2[a], ratio[a])
+                self.lambda_2[~np.asarray(self.exact)] = np.nan
             done[a] = k + 1
             new = self._check(qpos, qvel, F, tau_b, tau_a, det, det0, code, code_value) & a
             alive = a & ~new
@@ -317,8 +286,10 @@ class BatchedRun:
         if self.trace_every:
             self.decimated = _decimated(kept, self.times, self.configs[0].sim.period)
         warned = [_mujoco_warning(b.warning[i], warn0[i]) for i in range(n)]
-        return [self._summary(i, done[i], code[i], code_value[i], warned[i], max_f[i], final_f[i], last_f[i],
-                              last_p[i], max_track[i], final_track[i], max_joint[i], wall / n)
+        return [dataclasses.replace(
+                    self._summary(i, done[i], code[i], code_value[i], warned[i], max_f[i], final_f[i], last_f[i],
+                                  last_p[i], max_track[i], final_track[i], max_joint[i], wall / n),
+                    saturated_steps=int(saturated[i]), model_mismatch=model_mismatch(self.configs[i]))
                 for i in range(n)]
 
     def _lambda_2_row(self, k, e, e_dot, F, Fd, react, a_ff, u_b, qd_b, J_g, Jd_g, J_a, H_b, H_a, d_b, d_a, peak):

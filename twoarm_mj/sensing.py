@@ -19,7 +19,7 @@ import numpy as np
 
 from twoarm_mj.config import Config
 
-__all__ = ["ForceSensor", "TorqueLimits"]
+__all__ = ["ForceSensor", "TorqueLimits", "BatchSensor", "BatchTorqueLimits"]
 
 
 class ForceSensor:
@@ -73,3 +73,61 @@ class TorqueLimits:
         tau_b, n_b = self._clip(tau_b, self.leader)
         tau_a, n_a = self._clip(tau_a, self.follower)
         return tau_b, tau_a, n_b, n_a
+
+
+class BatchSensor:
+    """:class:`ForceSensor` for n points at once, drawing the same noise as each single run.
+
+    The noise is drawn window by window from each point's own generator, which yields the
+    same numbers as the single run's draw of all steps at once.
+    """
+
+    def __init__(self, configs, steps: int):
+        self.bias = np.array([c.sensing.force_bias for c in configs], float)
+        self.sigma = np.array([c.sensing.force_noise for c in configs], float)
+        self._rngs = [np.random.default_rng(np.random.SeedSequence([c.sensing.seed, 101])) if s.any() else None
+                      for c, s in zip(configs, self.sigma)]
+        self.alpha = np.array([1.0 - math.exp(-c.sim.period / c.sensing.filter_tau) if c.sensing.filter_tau > 0
+                               else np.nan for c in configs])
+        self.filtered = ~np.isnan(self.alpha)
+        self.active = bool(self.bias.any() or self.sigma.any() or self.filtered.any())
+        self._noise = np.zeros((len(configs), 0, 3))
+        self._k0 = 0
+        self._f = self._fd = None
+
+    def _noise_at(self, k: int, window: int = 500) -> np.ndarray:
+        if k - self._k0 >= self._noise.shape[1]:
+            self._k0 = k
+            self._noise = np.stack([np.zeros((window, 3)) if rng is None else rng.standard_normal((window, 3)) * s
+                                    for rng, s in zip(self._rngs, self.sigma)])
+        return self._noise[:, k - self._k0]
+
+    def read(self, k: int, F: np.ndarray, Fd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(F, F') as each point's controllers get them at control step k (k = 0, 1, ... in order)."""
+        F = F + self.bias + self._noise_at(k)
+        if not self.filtered.any():
+            return F, Fd
+        if self._f is None:
+            self._f, self._fd = F.copy(), Fd.copy()
+        else:
+            a = np.where(self.filtered, self.alpha, 0.0)[:, None]
+            self._f = np.where(self.filtered[:, None], self._f + a * (F - self._f), F)
+            self._fd = np.where(self.filtered[:, None], self._fd + a * (Fd - self._fd), Fd)
+        return (np.where(self.filtered[:, None], self._f, F), np.where(self.filtered[:, None], self._fd, Fd))
+
+
+class BatchTorqueLimits:
+    """:class:`TorqueLimits` for n points at once (no limit is an infinite one)."""
+
+    def __init__(self, configs):
+        def limits(attr):
+            return np.array([np.inf * np.ones(3) if getattr(c.actuation, attr) is None
+                             else getattr(c.actuation, attr) for c in configs], float)
+
+        self.leader, self.follower = limits("leader_torque_limit"), limits("follower_torque_limit")
+        self.active = bool(np.isfinite(self.leader).any() or np.isfinite(self.follower).any())
+
+    def apply(self, tau_b: np.ndarray, tau_a: np.ndarray):
+        """Clipped torques and the number of clipped joints of each point, per arm."""
+        cb, ca = np.clip(tau_b, -self.leader, self.leader), np.clip(tau_a, -self.follower, self.follower)
+        return cb, ca, np.count_nonzero(cb != tau_b, axis=1), np.count_nonzero(ca != tau_a, axis=1)
