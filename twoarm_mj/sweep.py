@@ -91,7 +91,7 @@ def _axis_values(key: str, spec: Any) -> list:
         if not (isinstance(args, list) and len(args) == 3 and float(args[2]).is_integer() and args[2] >= 1):
             raise ConfigError([f"grid.{key}: {kind} needs [start, stop, count], got {args!r}"])
         fn = np.linspace if kind == "linspace" else np.geomspace
-        return [float(v) for v in fn(args[0], args[1], int(args[2]))]
+        return [float(f"{v:.12g}") for v in fn(args[0], args[1], int(args[2]))]  # no 0.39999999999999997
     raise ConfigError([f"grid.{key}: got {spec!r}; give a list of values or {{linspace: [a, b, n]}}"])
 
 

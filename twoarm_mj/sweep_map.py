@@ -44,14 +44,15 @@ def write_map(table: pa.Table, keys: list[str], path: str | Path) -> None:
     ax.scatter(x[bounded], y[bounded], c="0.6", s=_size(len(x)), marker="s", label="bounded, not settled")
     div = verdict == "diverged"
     ax.scatter(x[div], y[div], c="#e00000", s=_size(len(x)) * 0.8, marker="x", label="diverged")
-    if "condition_holds" in table.column_names:
-        holds = np.asarray([bool(v) for v in table.column("condition_holds").to_pylist()])
+    flags = table.column("condition_holds").to_pylist() if "condition_holds" in table.column_names else []
+    if all(v is None for v in flags):
+        certified = "\nstability condition not evaluated (model error, sensing or limits)" if flags else ""
+    else:
+        holds = np.asarray([bool(v) for v in flags])
         if holds.any():
             ax.scatter(x[holds], y[holds], facecolors="none", edgecolors="black", s=_size(len(x)) * 1.6,
                        marker="s", linewidths=1.2, label="Lambda_2 condition holds (certified)")
         certified = f"\nthe stability condition lambda_2 < Lambda_2 certifies {holds.sum()}"
-    else:
-        certified = ""
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1] if len(keys) > 1 else "")
     counts = ", ".join(f"{(verdict == v).sum()} {v}" for v in ("converged", "bounded", "diverged"))
