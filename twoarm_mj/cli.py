@@ -1,7 +1,8 @@
 """The ``twoarm-mj`` command line.
 
-Exit status: 0 when the simulation ran (whatever its verdict), 2 for bad input (one line per
-problem on stderr, no traceback, nothing written), 1 for an internal error (set
+Exit status: 0 when the command did its job (whatever a run's verdict), 2 for bad input (one
+line per problem on stderr, no traceback, nothing written), 130 after Ctrl-C, 1 for anything
+else: a failure the user can act on (no display for ``view``) or an internal error (set
 ``TWOARM_MJ_DEBUG=1`` to see its traceback).
 """
 
@@ -21,6 +22,7 @@ from rich.text import Text
 
 from twoarm_mj.config import config_reference, load_config
 from twoarm_mj.errors import ConfigError, UserFacingError
+from twoarm_mj.tables import out, print_constants, print_stability, print_summary
 
 app = typer.Typer(
     add_completion=False,
@@ -29,7 +31,6 @@ app = typer.Typer(
     help="Two planar arms carrying one object: the leader/follower force-position testbed in MuJoCo.",
 )
 err = Console(stderr=True, highlight=False)
-out = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
 
 
 def _fail_input(problems: list[str]) -> None:
@@ -108,7 +109,7 @@ def run(
         finally:
             bar.close()
         summary = write_run(result, target, recording=not no_recording, plot=plot, force=force)
-        _print_summary(summary, target)
+        print_summary(summary, target)
         if result.interrupted:
             typer.echo(f"interrupted: the {summary.steps} steps done are saved in {target}", err=True)
             raise typer.Exit(130)
@@ -190,7 +191,7 @@ def analyze(
             cfg = load_config(target, sets or [])
             C = [*cfg.leader.kd, *cfg.follower.kd]
             G = [*cfg.leader.kp, *cfg.follower.kp]
-            _print_constants(gain_constants(C, G))  # from the gains alone, before any simulation
+            print_constants(gain_constants(C, G))  # from the gains alone, before any simulation
             stored, reused = run_or_reuse(cfg, runs_dir / target.stem, force=force)
             out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
         stab = stored.summary.stability
@@ -200,44 +201,10 @@ def analyze(
         if target.is_dir():
             from twoarm_mj.lyapunov import GainConstants
 
-            _print_constants(GainConstants(**{k: stab[k] for k in GainConstants.__dataclass_fields__}))
-        _print_stability(stab)
+            print_constants(GainConstants(**{k: stab[k] for k in GainConstants.__dataclass_fields__}))
+        print_stability(stab)
 
     _guard(body)
-
-
-def _print_constants(k) -> None:
-    table = Table(title="gains only (no simulation needed)", show_header=False, box=None, title_justify="left")
-    table.add_column(style="bold")
-    table.add_column()
-    table.add_row("lambda_c, lambda_mc", f"{k.lambda_c:.4g}, {k.lambda_mc:.4g}  (min, max eig C = diag(K_db, K_df))")
-    table.add_row("lambda_g", f"{k.lambda_g:.4g}  (min eig G = diag(K_pb, K_pf))")
-    table.add_row("lambda_3", f"{k.lambda_3:.4g}  (max(2, lambda_mc))")
-    table.add_row("Lambda_2", f"{k.Lambda_2:.4g}  (1/2 min(lambda_g, 1) lambda_c / lambda_3)")
-    table.add_row("alpha_1, alpha_2", f"{k.alpha_1:.4g}, {k.alpha_2:.4g}  (1/2 min, max eig P, Eq. 29)")
-    out.print(table)
-
-
-def _print_stability(s: dict) -> None:
-    table = Table(title="the test, and what the physics did", show_header=False, box=None, title_justify="left")
-    table.add_column(style="bold")
-    table.add_column()
-    table.add_row("lambda_2 (from the run)", f"{s['lambda_2']:.4g}  (max ||Q - Q(t,0,0)|| / (||X|| + ||Y||))")
-    holds = "[green]holds[/]" if s["condition_holds"] else "[red]fails[/]"
-    table.add_row("condition lambda_2 < Lambda_2", f"{holds}  ({s['lambda_2']:.4g} vs {s['Lambda_2']:.4g})")
-    table.add_row("disturbance", Text(f"{s['disturbance']}  (||Q(t,0,0)||: energy {s['q0_energy']:.4g}, "
-                                      f"max {s['q0_max']:.4g})"))
-    table.add_row("theorem", f"{s['theorem']} ({'finite energy' if s['theorem'] == 1 else 'persistent, bounded'})")
-    table.add_row("predicted", Text(s["predicted"]))
-    if s["ultimate_bound"] is not None:
-        table.add_row("ultimate bound on ||z||", f"{s['ultimate_bound']:.4g}")
-    table.add_row("observed", s["observed"])
-    table.add_row("||z||: start, end", f"{s['z_initial']:.4g}, {s['z_final']:.4g}")
-    table.add_row("||z||: max, last 20 %", f"{s['z_tail_max']:.4g}")
-    table.add_row("V: start, end", f"{s['V_initial']:.4g}, {s['V_final']:.4g}")
-    agrees = {True: "[green]yes[/]", False: "[red]NO[/]", None: "nothing to check: no prediction"}
-    table.add_row("theory and physics agree", agrees[s["agrees"]])
-    out.print(table)
 
 
 @app.command()
@@ -301,38 +268,6 @@ def keys() -> None:
     table = Table("key", "default", "meaning [unit]", box=None)
     for key, default, desc in config_reference():
         table.add_row(Text(key), Text(default), Text(desc))
-    out.print(table)
-
-
-def _fmt(value, unit: str = "", digits: int = 4) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}{unit}"
-    return f"{value}{unit}"
-
-
-def _print_summary(s, target: Path) -> None:
-    table = Table(show_header=False, box=None, pad_edge=False)
-    table.add_column(style="bold")
-    table.add_column()
-    colour = {"converged": "green", "bounded": "yellow", "diverged": "red", "interrupted": "magenta"}[s.verdict]
-    table.add_row("verdict", f"[{colour}]{s.verdict}[/]")
-    table.add_row("reason", Text(s.reason))
-    if s.diverged_at is not None:
-        table.add_row("diverged at", _fmt(s.diverged_at, " s"))
-    table.add_row("steps", f"{s.steps} ({_fmt(s.simulated_time, ' s')} simulated, {_fmt(s.wall_time, ' s', 3)} wall)")
-    table.add_row("law", s.law)
-    table.add_row("max |F| / final |F|", f"{_fmt(s.max_force_norm, ' N')} / {_fmt(s.final_force_norm, ' N', 3)}")
-    table.add_row("settling time, force", _fmt(s.settling_time_force, " s"))
-    table.add_row("settling time, position", _fmt(s.settling_time_position, " s"))
-    table.add_row("max tracking error", _fmt(s.max_tracking_error * 1e3, " mm"))
-    if s.saturated_steps:
-        table.add_row("torque saturation", f"{s.saturated_steps} of {s.steps} steps")
-    if s.model_mismatch:
-        table.add_row("model error", Text(", ".join(f"{k} {v['plant']} (plant) vs {v['controller']} (controllers)"
-                                                    for k, v in s.model_mismatch.items())))
-    table.add_row("run folder", Text(str(target)))
     out.print(table)
 
 
