@@ -91,7 +91,13 @@ def test_mujoco_auto_reset_is_off_and_its_warning_stops_the_run():
              if w != mujoco.mjtWarning.mjNWARNING}
     q_before = d.qpos.copy()
     d.qvel[0] = np.nan
-    mujoco.mj_step(sim.model, d)
+    said: list[str] = []
+    mujoco.set_mju_user_warning(said.append)  # keep MuJoCo's text out of MUJOCO_LOG.TXT
+    try:
+        mujoco.mj_step(sim.model, d)
+    finally:
+        mujoco.set_mju_user_warning(None)
+    assert said and "QVEL" in said[0]
     assert d.time > 0 and not np.array_equal(d.qpos, sim.model.qpos0), "no silent reset"
     assert not np.isfinite(d.qpos[0]) or d.qpos[0] != q_before[0]
     reason = _mujoco_reason(d, warn0)

@@ -127,6 +127,9 @@ class Simulation:
         c_meas, c_sb, c_sa = col["force_meas"], col["sat_leader"].start, col["sat_follower"].start
         divergence, det0, done, interrupted = None, None, 0, False
         start = _time.perf_counter()
+        # MuJoCo's own warnings become part of the divergence reason instead of MUJOCO_LOG.TXT
+        messages: list[str] = []
+        mujoco.set_mju_user_warning(lambda text: messages.append(text.strip()))
         try:
             for k in range(self.steps):
                 mujoco.mj_fwdPosition(m, d)
@@ -167,7 +170,7 @@ class Simulation:
                     det0 = det
                 reason = _check(d, terms.F, tau_b, tau_a, det, det0, *limits_div)
                 if reason:
-                    divergence = Divergence(float(self.times[k]), k, _mujoco_reason(d, warn0) or reason)
+                    divergence = Divergence(float(self.times[k]), k, _mujoco_reason(d, warn0, messages) or reason)
                     break
                 d.ctrl[ix.ctrl_b] = tau_b + self.dist_b[k]
                 d.ctrl[ix.ctrl_a] = tau_a + self.dist_a[k]
@@ -176,7 +179,9 @@ class Simulation:
                     progress(done, self.steps)
         except KeyboardInterrupt:  # Ctrl-C: keep the rows done so far; the caller marks the run
             interrupted = True
-        if divergence is None and not interrupted and (reason := _mujoco_reason(d, warn0)):
+        finally:
+            mujoco.set_mju_user_warning(None)
+        if divergence is None and not interrupted and (reason := _mujoco_reason(d, warn0, messages)):
             divergence = Divergence(float(d.time), done - 1, reason)  # a warning on the last step
         wall = _time.perf_counter() - start
         if progress is not None:
@@ -194,7 +199,7 @@ def _warnings(d: mujoco.MjData) -> dict:
     return {w: d.warning[w].number for w in BAD_WARNINGS}
 
 
-def _mujoco_reason(d: mujoco.MjData, warn0: dict) -> str | None:
+def _mujoco_reason(d: mujoco.MjData, warn0: dict, messages: list[str] | None = None) -> str | None:
     """MuJoCo's own account of a bad state, if its warning counters rose since ``warn0``.
 
     With auto-reset disabled such a warning always leaves a NaN, Inf or |x| > 1e10 in the
@@ -202,7 +207,8 @@ def _mujoco_reason(d: mujoco.MjData, warn0: dict) -> str | None:
     """
     for w, what in BAD_WARNINGS.items():
         if d.warning[w].number > warn0[w]:
-            return f"MuJoCo warning: {what} at dof {d.warning[w].lastinfo}"
+            said = f" ({messages[0]})" if messages else ""
+            return f"MuJoCo warning: {what} at dof {d.warning[w].lastinfo}{said}"
     return None
 
 
