@@ -59,7 +59,7 @@ def test_terms_match_mujoco_and_the_batch_reaction():
         mujoco.mj_fwdPosition(model, data)
         mujoco.mj_fwdVelocity(model, data)
         terms.update()
-        np.testing.assert_allclose(terms.react_b, reaction_acceleration(terms.H_b, terms.J_g, terms.F),
+        np.testing.assert_allclose(terms.reaction(terms.F), reaction_acceleration(terms.H_b, terms.J_g, terms.F),
                                    rtol=1e-10, atol=1e-12)
         # F' from the Jacobians equals the spring tendons' own velocities
         k = np.array(cfg.scene.gripper_stiffness)

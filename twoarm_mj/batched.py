@@ -153,8 +153,8 @@ class BatchedRun:
                                      np.array([cm.tendon_lengthspring[self.index.tendon_phi][0] for cm in cmodels]))
         # streamed lambda_2 takes Q from the laws' terms, which is the physics only when the
         # controllers know the plant and read its force as it is
-        self.exact = [c.controller_model is None and c.sensing == type(c.sensing)() and
-                      c.actuation == type(c.actuation)() for c in self.configs]
+        self.exact = np.array([c.controller_model is None and c.sensing == type(c.sensing)() and
+                               c.actuation == type(c.actuation)() for c in self.configs])
         self._desired_motion_terms(models)
         self.lambda_2 = np.full(n, np.nan)
         self.trace_every = int(trace_every)
@@ -192,7 +192,6 @@ class BatchedRun:
         b, ix, m = self.batch, self.index, self.model
         n = b.nsim
         ctrl = b.bind("ctrl")
-        qpos, qvel = b.bind("qpos"), b.bind("qvel")
         terms = BatchTerms(b, m, self.kpp, self.rest_phi)
         sensor, limits = BatchSensor(self.configs, self.steps), BatchTorqueLimits(self.configs)
         saturated = np.zeros(n, np.int64)
@@ -264,9 +263,8 @@ class BatchedRun:
                 kept.append((np.flatnonzero(a), k, F[a], e[a], track[a]))
             if self.q0 is not None:
                 self.lambda_2[a] = np.fmax(self.lambda_2[a], ratio[a])
-                self.lambda_2[~np.asarray(self.exact)] = np.nan
             done[a] = k + 1
-            new = self._check(qpos, qvel, F, tau_b, tau_a, det, det0, code, code_value) & a
+            new = self._check(plant.qpos, plant.qvel, F, tau_b, tau_a, det, det0, code, code_value) & a
             alive = a & ~new
             if not alive.any():
                 break
@@ -281,6 +279,7 @@ class BatchedRun:
             if progress is not None and (k + 1) % every == 0:
                 progress(k + 1, self.steps)
         wall = _time.perf_counter() - start
+        self.lambda_2[~self.exact] = np.nan
         if progress is not None:
             progress(self.steps, self.steps)
         if self.trace_every:

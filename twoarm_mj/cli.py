@@ -9,7 +9,6 @@ else: a failure the user can act on (no display for ``view``) or an internal err
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Callable, List, Optional
@@ -270,10 +269,3 @@ def keys() -> None:
         table.add_row(Text(key), Text(default), Text(desc))
     out.print(table)
 
-
-def main() -> None:  # pragma: no cover - console-script entry point alias
-    app()
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(app())

@@ -34,9 +34,6 @@ __all__ = [
 ]
 
 
-_Model = StrictModel
-
-
 class Law(str, enum.Enum):
     """Follower force law (notes/control-laws.md): the published one or full feed-forward."""
 
@@ -50,7 +47,7 @@ class Integrator(str, enum.Enum):
     IMPLICITFAST = "implicitfast"
 
 
-class SimConfig(_Model):
+class SimConfig(StrictModel):
     timestep: Pos = Field(0.0005, description="physics step; the controllers run every step [s]")
     duration: Pos = Field(3.0, description="simulated time [s]")
     integrator: Integrator = Field(Integrator.RK4, description="MuJoCo integrator: RK4, Euler or implicitfast")
@@ -97,37 +94,37 @@ class SimConfig(_Model):
         return int(round(self.period / self.timestep))
 
 
-class LeaderConfig(_Model):
+class LeaderConfig(StrictModel):
     kp: Gain3 = Field((900.0,) * 3, description="K_pb, leader position gain, Eq. 8 [1/s^2]")
     kd: Gain3 = Field((60.0,) * 3, description="K_db, leader velocity gain, Eq. 8 [1/s]")
 
 
-class FollowerConfig(_Model):
+class FollowerConfig(StrictModel):
     law: Law = Field(Law.PAPER, description="force law: paper (Eq. 16) or decoupled (full feed-forward)")
     kp: Gain3 = Field((900.0,) * 3, description="K_pf, force gain, Eq. 16 [1/s^2]")
     kd: Gain3 = Field((60.0,) * 3, description="K_df, force-rate gain, Eq. 16 [1/s]")
 
 
-class TaskConfig(_Model):
+class TaskConfig(StrictModel):
     object_start: Vec3 = Field((1.346, 0.0, 0.0), description="object centre start pose (x, y, phi) [m, m, rad]")
     object_goal: Vec3 = Field((1.8, 0.0, 0.0), description="object centre goal pose (x, y, phi) [m, m, rad]")
     move_time: Pos = Field(1.0, description="duration of the leader's joint-space cubic [s]")
     initial_force: Vec3 = Field((20.0, 25.0, 0.0), description="F0, initial sensor reading (Fx, Fy, Fphi) [N, N, N m]")
 
 
-class LinkConfig(_Model):
+class LinkConfig(StrictModel):
     length: Pos = Field(description="link length [m]")
     mass: Pos = Field(description="point mass at the link's middle [kg]")
     inertia: Pos = Field(description="inertia about the link centre, z axis [kg m^2]")
 
 
-class ObjectConfig(_Model):
+class ObjectConfig(StrictModel):
     length: Pos = Field(0.135, description="object length Le; its centre is Le/2 beyond the leader's tip [m]")
     mass: Pos = Field(0.5, description="object mass [kg]")
     inertia: Pos = Field(0.04, description="object inertia about its centre, z axis [kg m^2]")
 
 
-class BaseConfig(_Model):
+class BaseConfig(StrictModel):
     x: Num = Field(description="base position x [m]")
     y: Num = Field(description="base position y [m]")
     yaw_deg: Num = Field(description="base heading about z [deg]")
@@ -137,7 +134,7 @@ _TABLE1 = (LinkConfig(length=1.0, mass=2.0, inertia=0.2), LinkConfig(length=1.0,
            LinkConfig(length=0.5, mass=1.0, inertia=0.1))
 
 
-class SceneConfig(_Model):
+class SceneConfig(StrictModel):
     links: Annotated[tuple[LinkConfig, LinkConfig, LinkConfig], BeforeValidator(exactly_three)] = Field(
         _TABLE1, description="the three links of each arm, Table 1 (both arms alike)")
     object: ObjectConfig = Field(ObjectConfig(), description="the carried object, Table 1 row Le")
@@ -157,7 +154,7 @@ class SceneConfig(_Model):
         return k
 
 
-class SensingConfig(_Model):
+class SensingConfig(StrictModel):
     seed: int = Field(0, ge=0, description="seed of the sensor noise")
     force_noise: Vec3 = Field((0.0, 0.0, 0.0), description="std of white noise on F, per axis [N, N, N m]")
     force_bias: Vec3 = Field((0.0, 0.0, 0.0), description="constant bias on F, per axis [N, N, N m]")
@@ -171,12 +168,12 @@ class SensingConfig(_Model):
         return v
 
 
-class ActuationConfig(_Model):
+class ActuationConfig(StrictModel):
     leader_torque_limit: Gain3 | None = Field(None, description="limit on abs(tau_b) per joint; null = none [N m]")
     follower_torque_limit: Gain3 | None = Field(None, description="limit on abs(tau_a) per joint; null = none [N m]")
 
 
-class Config(_Model):
+class Config(StrictModel):
     sim: SimConfig = SimConfig()
     leader: LeaderConfig = LeaderConfig()
     follower: FollowerConfig = FollowerConfig()

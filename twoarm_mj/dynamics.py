@@ -37,8 +37,6 @@ class Terms:
         J_g, Jd_g (3, 3): grasp-point Jacobian and its derivative w.r.t. q_b.
         q_b, qd_b, q_a, qd_a (3,): joint positions [rad] and velocities [rad/s].
         F (3,): sensor reading K_pp (x_a - x_g) (Eq. 13) [N, N, N m]; Fd (3,): its rate.
-        react_b (3,): H_b*^-1 J_g^T F, the leader's acceleration due to F (Eq. 10) [rad/s^2],
-            solved with MuJoCo's own factorisation of the mass matrix (``mj_solveM``).
         x_b (3,): object-centre pose (x, y, phi) [m, m, rad].
     """
 
@@ -63,7 +61,6 @@ class Terms:
         # M is block diagonal (two separate trees), so solving with the leader's generalised
         # force alone yields H_b*^-1 J_g^T F in the leader block.
         self._gen, self._acc = np.zeros((1, nv)), np.zeros((1, nv))
-        self.react_b = self._acc[0, b]
 
     def _planar(self, key: str, out: np.ndarray, dofs: slice) -> None:
         out[:2] = self._jacp[key][:2, dofs]
@@ -87,16 +84,16 @@ class Terms:
         F[1] = k[1] * (p_a[1] - p_g[1])
         F[2] = k[2] * (d.ten_length[ix.tendon_phi] - self._rest_phi)
         np.multiply(k, self.J_a @ self.qd_a - self.J_g @ self.qd_b, out=self.Fd)
-        self._gen[0, ix.dof_b] = self.J_g.T @ F
-        mujoco.mj_solveM(m, d, self._acc, self._gen)
         self.x_b[0], self.x_b[1] = self._p_o[0], self._p_o[1]
         self.x_b[2] = self._yaw_b + self.q_b.sum()
         return self
 
     def reaction(self, F: np.ndarray) -> np.ndarray:
-        """H_b*^-1 J_g^T F for a force F (3,) other than the one this model's sites give
-        (a measured, noisy or filtered reading)."""
-        gen, acc = np.zeros((1, self.model.nv)), np.zeros((1, self.model.nv))
-        gen[0, self.ix.dof_b] = self.J_g.T @ F
-        mujoco.mj_solveM(self.model, self.data, acc, gen)
-        return acc[0, self.ix.dof_b]
+        """H_b*^-1 J_g^T F (3,), the leader's acceleration due to a force F (Eq. 10) [rad/s^2].
+
+        Solved with MuJoCo's own factorisation of the mass matrix (``mj_solveM``); F is the
+        reading the controllers use, this model's own ``F`` or a measured one.
+        """
+        self._gen[0, self.ix.dof_b] = self.J_g.T @ F
+        mujoco.mj_solveM(self.model, self.data, self._acc, self._gen)
+        return self._acc[0, self.ix.dof_b].copy()

@@ -113,7 +113,6 @@ class Simulation:
         terms = Terms(m, d, ix, cfg)
         ctl = terms if self.belief is None else Terms(self.cmodel, self.cdata, SceneIndex.of(self.cmodel), self.belief)
         sensor, limits = ForceSensor(cfg, self.steps), TorqueLimits(cfg)
-        exact = ctl is terms and not sensor.active  # the plain loop: nothing between plant and laws
         rows = np.full((self.steps, len(COLUMNS)), np.nan)
         kpb, kdb = np.asarray(cfg.leader.kp), np.asarray(cfg.leader.kd)
         kpf, kdf = np.asarray(cfg.follower.kp), np.asarray(cfg.follower.kd)
@@ -140,11 +139,8 @@ class Simulation:
                     mujoco.mj_fwdPosition(self.cmodel, self.cdata)
                     mujoco.mj_fwdVelocity(self.cmodel, self.cdata)
                     ctl.update()
-                if exact:
-                    F, Fd, react = terms.F, terms.Fd, terms.react_b
-                else:
-                    F, Fd = sensor.read(k, terms.F, ctl.Fd)
-                    react = ctl.reaction(F)
+                F, Fd = sensor.read(k, terms.F, ctl.Fd) if sensor.active else (terms.F, ctl.Fd)
+                react = ctl.reaction(F)
                 e = terms.q_b - self.q_des[k]
                 e_dot = terms.qd_b - self.qd_des[k]
                 u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
