@@ -29,7 +29,7 @@ from twoarm_mj.fields import Gain3, NonNegNum, Num, Pos, StrictModel, Vec3, exac
 
 __all__ = [
     "Config", "SimConfig", "LeaderConfig", "FollowerConfig", "TaskConfig", "SceneConfig",
-    "LinkConfig", "BaseConfig", "Law", "Integrator", "load_config", "apply_overrides",
+    "LinkConfig", "BaseConfig", "Law", "Integrator", "Backend", "load_config", "apply_overrides",
     "config_reference",
 ]
 
@@ -47,6 +47,14 @@ class Integrator(str, enum.Enum):
     IMPLICITFAST = "implicitfast"
 
 
+class Backend(str, enum.Enum):
+    """Which loop runs a config (twoarm_mj.native): the compiled one, the Python one, or either."""
+
+    AUTO = "auto"
+    NATIVE = "native"
+    PYTHON = "python"
+
+
 class SimConfig(StrictModel):
     timestep: Pos = Field(0.0005, description="physics step; the controllers run every step [s]")
     duration: Pos = Field(3.0, description="simulated time [s]")
@@ -58,6 +66,8 @@ class SimConfig(StrictModel):
 
     control_period: Pos | None = Field(
         None, description="controller period, a whole number of timesteps; torques held in between [s] (default: timestep)")
+    backend: Backend = Field(
+        Backend.AUTO, description="control loop: native (compiled C), python, or auto (native where a C compiler is found)")
 
     @field_validator("duration")
     @classmethod

@@ -25,6 +25,7 @@ follower law inverts J_a).
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time as _time
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from twoarm_mj import native
 from twoarm_mj.config import Config
 from twoarm_mj.disturbance import disturbance_series
 from twoarm_mj.dynamics import Terms
@@ -91,8 +93,8 @@ class Simulation:
         self.data.qpos[self.index.qpos_a] = q_a0
         self.data.qvel[:] = 0.0
         self.times = np.round(np.arange(self.steps) * cfg.sim.period, 12)  # k T, no float fuzz
-        q_goal = leader_ik(cfg.task.object_goal, cfg)
-        self.q_des, self.qd_des, self.qdd_des = cubic(q_b0, q_goal, cfg.task.move_time, self.times)
+        self.q_b0, self.q_goal = q_b0, leader_ik(cfg.task.object_goal, cfg)
+        self.q_des, self.qd_des, self.qdd_des = cubic(q_b0, self.q_goal, cfg.task.move_time, self.times)
         self.dist_b = disturbance_series(cfg.disturbance, "leader", self.times)  # D_b(t), Eq. 8
         self.dist_a = disturbance_series(cfg.disturbance, "follower", self.times)  # D_a(t), Eq. 16
         l1, l2 = cfg.scene.links[0].length, cfg.scene.links[1].length
@@ -106,78 +108,33 @@ class Simulation:
     def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 2000) -> RunResult:
         """Step to the end, to the first sign of divergence, or to a Ctrl-C (SIGINT).
 
+        Runs the compiled loop or the Python one, as ``sim.backend`` says
+        (:mod:`twoarm_mj.native`); both fill the same trace.
+
         Args:
             progress: called as ``progress(steps_done, steps_total)`` every ``every`` steps.
         """
-        cfg, m, d, ix = self.cfg, self.model, self.data, self.index
-        terms = Terms(m, d, ix, cfg)
-        ctl = terms if self.belief is None else Terms(self.cmodel, self.cdata, SceneIndex.of(self.cmodel), self.belief)
-        sensor, limits = ForceSensor(cfg, self.steps), TorqueLimits(cfg)
+        cfg, d = self.cfg, self.data
         rows = np.full((self.steps, len(COLUMNS)), np.nan)
-        kpb, kdb = np.asarray(cfg.leader.kp), np.asarray(cfg.leader.kd)
-        kpf, kdf = np.asarray(cfg.follower.kp), np.asarray(cfg.follower.kd)
-        kpp, law, nsub = ctl.kpp, cfg.follower.law, cfg.sim.substeps
-        limits_div = (cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance)
+        state = _LoopState()
+        loop = self._loop_native if native.use_native(cfg) else self._loop_python
         warn0 = _warnings(d)
-        c_force, c_fdot, c_err, c_edot = col["force"], col["force_dot"], col["error"], col["error_dot"]
-        c_pose, c_tb, c_ta = col["leader_pose"], col["tau_leader"], col["tau_follower"]
-        c_qb, c_qdb, c_qa, c_qda, c_det = (col[g] for g in ("leader_q", "leader_qd", "follower_q",
-                                                             "follower_qd", "follower_det"))
-        c_meas, c_sb, c_sa = col["force_meas"], col["sat_leader"].start, col["sat_follower"].start
-        divergence, det0, done, interrupted = None, None, 0, False
         start = _time.perf_counter()
         # MuJoCo's own warnings become part of the divergence reason instead of MUJOCO_LOG.TXT
         messages: list[str] = []
         mujoco.set_mju_user_warning(lambda text: messages.append(text.strip()))
         try:
-            for k in range(self.steps):
-                mujoco.mj_fwdPosition(m, d)
-                mujoco.mj_fwdVelocity(m, d)
-                terms.update()
-                if ctl is not terms:  # the controllers' model at the measured state
-                    self.cdata.qpos[:], self.cdata.qvel[:] = d.qpos, d.qvel
-                    mujoco.mj_fwdPosition(self.cmodel, self.cdata)
-                    mujoco.mj_fwdVelocity(self.cmodel, self.cdata)
-                    ctl.update()
-                F, Fd = sensor.read(k, terms.F, ctl.Fd) if sensor.active else (terms.F, ctl.Fd)
-                react = ctl.reaction(F)
-                e = terms.q_b - self.q_des[k]
-                e_dot = terms.qd_b - self.qd_des[k]
-                u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
-                tau_b = leader_torque(ctl.H_b, ctl.C_b, u_b)
-                det = det3(ctl.J_a) * self.det_scale
-                try:
-                    a_ff = feedforward(law, react, ctl.J_g, ctl.Jd_g, u_b, terms.qd_b)
-                    tau_a = follower_torque(ctl.H_a, ctl.C_a, ctl.J_a, ctl.Jd_a, terms.qd_a, F, Fd, a_ff, kpp,
-                                            kpf, kdf)
-                except np.linalg.LinAlgError:
-                    tau_a = np.full(3, np.nan)
-                row = rows[k]
-                if limits.active:
-                    tau_b, tau_a, row[c_sb], row[c_sa] = limits.apply(tau_b, tau_a)
-                row[0] = self.times[k]
-                row[c_force], row[c_fdot], row[c_err], row[c_edot] = terms.F, terms.Fd, e, e_dot
-                row[c_pose], row[c_tb], row[c_ta] = terms.x_b, tau_b, tau_a
-                row[c_qb], row[c_qdb], row[c_qa], row[c_qda] = terms.q_b, terms.qd_b, terms.q_a, terms.qd_a
-                row[c_det] = det
-                row[c_meas] = F
-                done = k + 1
-                if det0 is None:
-                    det0 = det
-                reason = _check(d, terms.F, tau_b, tau_a, det, det0, *limits_div)
-                if reason:
-                    divergence = Divergence(float(self.times[k]), k, _mujoco_reason(d, warn0, messages) or reason)
-                    break
-                d.ctrl[ix.ctrl_b] = tau_b + self.dist_b[k]
-                d.ctrl[ix.ctrl_a] = tau_a + self.dist_a[k]
-                mujoco.mj_step(m, d, nsub)
-                if progress is not None and done % every == 0:
-                    progress(done, self.steps)
+            loop(rows, state, progress, every)
         except KeyboardInterrupt:  # Ctrl-C: keep the rows done so far; the caller marks the run
-            interrupted = True
+            state.interrupted = True
         finally:
             mujoco.set_mju_user_warning(None)
-        if divergence is None and not interrupted and (reason := _mujoco_reason(d, warn0, messages)):
+        done, divergence, interrupted = state.done, None, state.interrupted
+        limits_div = (cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance)
+        if state.code:
+            reason = _mujoco_reason(d, warn0, messages) or divergence_reason(state.code, state.value, *limits_div)
+            divergence = Divergence(float(self.times[done - 1]), done - 1, reason)
+        elif not interrupted and (reason := _mujoco_reason(d, warn0, messages)):
             divergence = Divergence(float(d.time), done - 1, reason)  # a warning on the last step
         wall = _time.perf_counter() - start
         if progress is not None:
@@ -186,9 +143,102 @@ class Simulation:
         rows[:, col["leader_pose_des"]] = leader_object_pose(self.q_des[:done], cfg)
         rows[:, col["dist_leader"]] = self.dist_b[:done]
         rows[:, col["dist_follower"]] = self.dist_a[:done]
-        if not limits.active:
-            rows[:, c_sb] = rows[:, c_sa] = 0.0
         return RunResult(cfg, Trace(rows), divergence, wall, self.model, interrupted)
+
+    def _loop_native(self, rows: np.ndarray, state: "_LoopState", progress, every: int) -> None:
+        """The compiled loop (twoarm_mj/native/loop.c), in chunks of ``every`` steps so that
+        progress is reported and Ctrl-C is seen between chunks."""
+        cfg, m, d = self.cfg, self.model, self.data
+        lib = native.load()
+        sensor = ForceSensor(cfg, self.steps)
+        r = native.fill(native.RunStruct(), cfg, m, self.index, self.q_b0, self.q_goal,
+                        d.qpos[self.index.qpos_a], self.times, self.belief)
+        if self.belief is not None:
+            native.controller(r, self.cmodel, self.cdata, self.belief)
+        keep = [np.ascontiguousarray(a, dtype=float) for a in (self.dist_b, self.dist_a, self.times)]
+        noise = None if sensor.noise is None else np.ascontiguousarray(sensor.noise)
+        r.dist_b, r.dist_a, r.times = (native.ptr(a) for a in keep)
+        r.noise, r.rows = native.ptr(noise), native.ptr(rows)
+        m_ptr, d_ptr, r_ref = m._address, d._address, ctypes.byref(r)
+        for k1 in range(every, self.steps + every, every):
+            code = lib.tm_run_steps(m_ptr, d_ptr, r_ref, min(k1, self.steps))
+            state.done = r.done
+            if code:
+                state.code, state.value = code, r.value
+                return
+            if progress is not None and k1 < self.steps:
+                progress(state.done, self.steps)
+
+    def _loop_python(self, rows: np.ndarray, state: "_LoopState", progress, every: int) -> None:
+        """The reference loop, one control step per iteration."""
+        cfg, m, d, ix = self.cfg, self.model, self.data, self.index
+        terms = Terms(m, d, ix, cfg)
+        ctl = terms if self.belief is None else Terms(self.cmodel, self.cdata, SceneIndex.of(self.cmodel), self.belief)
+        sensor, limits = ForceSensor(cfg, self.steps), TorqueLimits(cfg)
+        kpb, kdb = np.asarray(cfg.leader.kp), np.asarray(cfg.leader.kd)
+        kpf, kdf = np.asarray(cfg.follower.kp), np.asarray(cfg.follower.kd)
+        kpp, law, nsub = ctl.kpp, cfg.follower.law, cfg.sim.substeps
+        limits_div = (cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance)
+        c_force, c_fdot, c_err, c_edot = col["force"], col["force_dot"], col["error"], col["error_dot"]
+        c_pose, c_tb, c_ta = col["leader_pose"], col["tau_leader"], col["tau_follower"]
+        c_qb, c_qdb, c_qa, c_qda, c_det = (col[g] for g in ("leader_q", "leader_qd", "follower_q",
+                                                             "follower_qd", "follower_det"))
+        c_meas, c_sb, c_sa = col["force_meas"], col["sat_leader"].start, col["sat_follower"].start
+        det0 = None
+        for k in range(self.steps):
+            mujoco.mj_fwdPosition(m, d)
+            mujoco.mj_fwdVelocity(m, d)
+            terms.update()
+            if ctl is not terms:  # the controllers' model at the measured state
+                self.cdata.qpos[:], self.cdata.qvel[:] = d.qpos, d.qvel
+                mujoco.mj_fwdPosition(self.cmodel, self.cdata)
+                mujoco.mj_fwdVelocity(self.cmodel, self.cdata)
+                ctl.update()
+            F, Fd = sensor.read(k, terms.F, ctl.Fd) if sensor.active else (terms.F, ctl.Fd)
+            react = ctl.reaction(F)
+            e = terms.q_b - self.q_des[k]
+            e_dot = terms.qd_b - self.qd_des[k]
+            u_b = leader_acceleration(e, e_dot, self.qdd_des[k], kpb, kdb)
+            tau_b = leader_torque(ctl.H_b, ctl.C_b, u_b)
+            det = det3(ctl.J_a) * self.det_scale
+            try:
+                a_ff = feedforward(law, react, ctl.J_g, ctl.Jd_g, u_b, terms.qd_b)
+                tau_a = follower_torque(ctl.H_a, ctl.C_a, ctl.J_a, ctl.Jd_a, terms.qd_a, F, Fd, a_ff, kpp,
+                                        kpf, kdf)
+            except np.linalg.LinAlgError:
+                tau_a = np.full(3, np.nan)
+            row = rows[k]
+            row[c_sb] = row[c_sa] = 0.0
+            if limits.active:
+                tau_b, tau_a, row[c_sb], row[c_sa] = limits.apply(tau_b, tau_a)
+            row[0] = self.times[k]
+            row[c_force], row[c_fdot], row[c_err], row[c_edot] = terms.F, terms.Fd, e, e_dot
+            row[c_pose], row[c_tb], row[c_ta] = terms.x_b, tau_b, tau_a
+            row[c_qb], row[c_qdb], row[c_qa], row[c_qda] = terms.q_b, terms.qd_b, terms.q_a, terms.qd_a
+            row[c_det] = det
+            row[c_meas] = F
+            state.done = k + 1
+            if det0 is None:
+                det0 = det
+            code, value = _check(d, terms.F, tau_b, tau_a, det, det0, *limits_div)
+            if code:
+                state.code, state.value = code, value
+                return
+            d.ctrl[ix.ctrl_b] = tau_b + self.dist_b[k]
+            d.ctrl[ix.ctrl_a] = tau_a + self.dist_a[k]
+            mujoco.mj_step(m, d, nsub)
+            if progress is not None and state.done % every == 0:
+                progress(state.done, self.steps)
+
+
+@dataclass
+class _LoopState:
+    """How far a loop got: rows done, divergence code and value (0: none), Ctrl-C seen."""
+
+    done: int = 0
+    code: int = 0
+    value: float = 0.0
+    interrupted: bool = False
 
 
 def _warnings(d: mujoco.MjData) -> dict:
@@ -228,8 +278,8 @@ def divergence_reason(code: int, value: float, vmax: float, fmax: float, det_tol
     raise ValueError(f"unknown divergence code {code}")
 
 
-def _check(d: mujoco.MjData, F, tau_b, tau_a, det, det0, vmax, fmax, det_tol) -> str | None:
-    """The reason the state at the start of this step counts as diverged, or None."""
+def _check(d: mujoco.MjData, F, tau_b, tau_a, det, det0, vmax, fmax, det_tol) -> tuple[int, float]:
+    """The divergence code (0: none) and value of the state at the start of this step."""
     code, value = 0, 0.0
     vel = np.abs(d.qvel).max()
     force = np.abs(F).max()
@@ -242,7 +292,7 @@ def _check(d: mujoco.MjData, F, tau_b, tau_a, det, det0, vmax, fmax, det_tol) ->
         code, value = (NEAR_SINGULAR if abs(det) < det_tol else CROSSED), det
     elif not (math.isfinite(tau_b.sum()) and math.isfinite(tau_a.sum())):
         code = BAD_TORQUE
-    return divergence_reason(code, value, vmax, fmax, det_tol) if code else None
+    return code, float(value)
 
 
 def simulate(cfg: Config, *, progress: Callable[[int, int], None] | None = None) -> RunResult:
