@@ -35,9 +35,10 @@ def configs(nsim: int, steps: int):
 
 def bare(run: BatchedRun, steps: int, threads: int, stage) -> float:
     """Seconds per simulation-step of Batch.step alone on the run's models and initial state."""
-    b = mjbatch.Batch(run.model, nsim=run.batch.nsim, nthread=threads, persistent=True)
-    b.set_models(run.batch.models)
-    b.bind("qpos")[:] = run.batch.bind("qpos")
+    b = mjbatch.Batch(run.model, nsim=len(run.models), nthread=threads, persistent=True)
+    b.set_models(run.models)
+    qpos = b.bind("qpos")
+    qpos[:, run.index.qpos_b], qpos[:, run.index.qpos_a] = run.q_b0, run.q_a0
     b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
     t0 = time.perf_counter()
     for _ in range(steps):

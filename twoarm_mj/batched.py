@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
+from twoarm_mj import native
 from twoarm_mj.config import Config
 from twoarm_mj.disturbance import disturbance_series
 from twoarm_mj.follower import feedforward, follower_torque
@@ -48,6 +49,7 @@ from twoarm_mj.kinematics import initial_state, leader_ik, tip_along
 from twoarm_mj.lyapunov import NOISE_FLOOR
 from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
 from twoarm_mj.batched_terms import BatchTerms
+from twoarm_mj.native.batch import run_native
 from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary, model_mismatch
 from twoarm_mj.runner import (BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, NEAR_SINGULAR, NON_FINITE, VELOCITY,
                               Divergence, divergence_reason)
@@ -64,7 +66,8 @@ _Q0_BUDGET = 256 * 2**20  # bytes of Q(t,0,0) series kept for streaming lambda_2
 def layout_key(cfg: Config) -> tuple:
     """Points with equal keys can share one Batch."""
     steps = max(1, int(round(cfg.sim.duration / cfg.sim.period)))
-    return (cfg.sim.timestep, cfg.sim.period, steps, cfg.sim.integrator.value, cfg.follower.law.value)
+    return (cfg.sim.timestep, cfg.sim.period, steps, cfg.sim.integrator.value, cfg.follower.law.value,
+            cfg.sim.backend.value)
 
 
 def _decimated(kept: list, times: np.ndarray, period: float) -> dict[str, np.ndarray]:
@@ -111,21 +114,23 @@ class BatchedRun:
         self.steps = layout_key(cfg0)[2]
         self.substeps = cfg0.sim.substeps
         self.law = cfg0.follower.law
-        models = [build_model(c) for c in self.configs]
+        self.models = models = [build_model(c) for c in self.configs]
         self.model = models[0]
-        self.index = SceneIndex.of(self.model)
+        self.index = ix = SceneIndex.of(self.model)
         n = len(models)
-        self.batch = mjbatch.Batch(self.model, nsim=n, nthread=nthread, persistent=True)
-        self.batch.set_models(models)
+        self.native = native.use_native(cfg0)
         self.times = np.round(np.arange(self.steps) * cfg0.sim.period, 12)
         stack = lambda f: np.array([f(c) for c in self.configs], dtype=float)  # noqa: E731
         starts = [initial_state(c) for c in self.configs]
-        self.q_b0 = np.array([s[0] for s in starts])
+        self.q_b0, self.q_a0 = np.array([s[0] for s in starts]), np.array([s[1] for s in starts])
         self.q_goal = np.array([leader_ik(c.task.object_goal, c) for c in self.configs])
-        ix = self.index
-        qpos, qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
-        qpos[:, ix.qpos_b], qpos[:, ix.qpos_a] = self.q_b0, np.array([s[1] for s in starts])
-        qvel[:] = 0.0
+        self.nthread = nthread
+        if not self.native:  # the compiled loop makes its own batch (twoarm_mj.native.batch)
+            self.batch = mjbatch.Batch(self.model, nsim=n, nthread=nthread, persistent=True)
+            self.batch.set_models(models)
+            qpos, qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
+            qpos[:, ix.qpos_b], qpos[:, ix.qpos_a] = self.q_b0, self.q_a0
+            qvel[:] = 0.0
         self.move_time = stack(lambda c: c.task.move_time)
         self.kpb, self.kdb = stack(lambda c: c.leader.kp), stack(lambda c: c.leader.kd)
         self.kpf, self.kdf = stack(lambda c: c.follower.kp), stack(lambda c: c.follower.kd)
@@ -141,16 +146,17 @@ class BatchedRun:
         self.origin_b = stack(lambda c: (c.scene.leader_base.x, c.scene.leader_base.y))
         self.half_object = stack(lambda c: c.scene.object.length / 2)
         self.disturbed = any(c.disturbance.leader or c.disturbance.follower for c in self.configs)
-        self.belief = self.belief_batch = None
+        self.belief = self.belief_batch = self.beliefs = self.cmodels = None
         if any(c.controller_model is not None for c in self.configs):
-            beliefs = [c if c.controller_model is None else c.model_copy(update={"scene": c.controller_model})
-                       for c in self.configs]
-            cmodels = [build_model(c) for c in beliefs]
-            self.belief_batch = mjbatch.Batch(cmodels[0], nsim=n, nthread=nthread, persistent=True)
-            self.belief_batch.set_models(cmodels)
-            self.belief = BatchTerms(self.belief_batch, cmodels[0],
-                                     np.array([c.scene.gripper_stiffness for c in beliefs], float),
-                                     np.array([cm.tendon_lengthspring[self.index.tendon_phi][0] for cm in cmodels]))
+            self.beliefs = [c if c.controller_model is None else c.model_copy(update={"scene": c.controller_model})
+                            for c in self.configs]
+            self.cmodels = [build_model(c) for c in self.beliefs]
+            if not self.native:
+                self.belief_batch = mjbatch.Batch(self.cmodels[0], nsim=n, nthread=nthread, persistent=True)
+                self.belief_batch.set_models(self.cmodels)
+                self.belief = BatchTerms(self.belief_batch, self.cmodels[0],
+                                         np.array([c.scene.gripper_stiffness for c in self.beliefs], float),
+                                         np.array([cm.tendon_lengthspring[ix.tendon_phi][0] for cm in self.cmodels]))
         # streamed lambda_2 takes Q from the laws' terms, which is the physics only when the
         # controllers know the plant and read its force as it is
         self.exact = np.array([c.controller_model is None and c.sensing == type(c.sensing)() and
@@ -189,6 +195,21 @@ class BatchedRun:
 
     def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 500) -> list[Summary]:
         """Run every point to its end or its divergence; one Summary per point, in order."""
+        if self.native:
+            out = run_native(self, nthread=self.nthread, progress=progress, every=every)
+            if progress is not None:
+                progress(self.steps, self.steps)
+            if self.trace_every:
+                self.decimated = _decimated(out["kept"], self.times, self.configs[0].sim.period)
+            self.lambda_2 = out["lambda_2"]
+            return [dataclasses.replace(
+                        self._summary(i, out["done"][i], out["code"][i], out["value"][i], out["warned"][i],
+                                      out["max_f"][i], out["final_f"][i], out["last_f"][i], out["last_p"][i],
+                                      out["max_track"][i], out["final_track"][i], out["max_joint"][i],
+                                      out["wall"] / len(self.configs)),
+                        saturated_steps=int(out["saturated"][i]), model_mismatch=model_mismatch(self.configs[i]),
+                        backend="native")
+                    for i in range(len(self.configs))]
         b, ix, m = self.batch, self.index, self.model
         n = b.nsim
         ctrl = b.bind("ctrl")
@@ -288,7 +309,7 @@ class BatchedRun:
         return [dataclasses.replace(
                     self._summary(i, done[i], code[i], code_value[i], warned[i], max_f[i], final_f[i], last_f[i],
                                   last_p[i], max_track[i], final_track[i], max_joint[i], wall / n),
-                    saturated_steps=int(saturated[i]), model_mismatch=model_mismatch(self.configs[i]))
+                    saturated_steps=int(saturated[i]), model_mismatch=model_mismatch(self.configs[i]), backend="python")
                 for i in range(n)]
 
     def _lambda_2_row(self, k, e, e_dot, F, Fd, react, a_ff, u_b, qd_b, J_g, Jd_g, J_a, H_b, H_a, d_b, d_a, peak):

@@ -3,7 +3,8 @@
 Every key, its unit and its default are declared once here (``Field(description=...)``); the
 README's key table is generated from these declarations (``config_reference``). Unknown keys,
 wrong types, wrong shapes and out-of-range values raise :class:`ConfigError` with one line per
-problem naming the field, the value and what is allowed. Files are read with ``yaml.safe_load``.
+problem naming the field, the value and what is allowed. Files are read with ``yaml.safe_load``'s
+loader, taught that ``1e8`` is a float (YAML 1.2; PyYAML's YAML 1.1 reads it as a string).
 
 Example::
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 import difflib
 import enum
 import math
+import re
 import typing
 from pathlib import Path
 from typing import Annotated, Any
@@ -27,10 +29,23 @@ from twoarm_mj.disturbance import DisturbanceConfig
 from twoarm_mj.errors import ConfigError
 from twoarm_mj.fields import Gain3, NonNegNum, Num, Pos, StrictModel, Vec3, exactly_three
 
+class _Loader(yaml.SafeLoader):
+    """yaml.SafeLoader that also reads exponents without a sign or a dot (1e8, 2.5e3) as floats."""
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float",
+                              re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
+
+
+def load_yaml(text: str) -> Any:
+    """YAML text to Python, with the loader of config files and --set values."""
+    return yaml.load(text, Loader=_Loader)
+
+
 __all__ = [
     "Config", "SimConfig", "LeaderConfig", "FollowerConfig", "TaskConfig", "SceneConfig",
     "LinkConfig", "BaseConfig", "Law", "Integrator", "Backend", "load_config", "apply_overrides",
-    "config_reference",
+    "config_reference", "load_yaml",
 ]
 
 
@@ -230,7 +245,7 @@ def apply_overrides(data: dict, sets: list[str]) -> dict:
             problems.append(f"--set {item!r}: expected KEY=VALUE, e.g. follower.law=decoupled")
             continue
         try:
-            value = yaml.safe_load(raw) if raw.strip() else None
+            value = load_yaml(raw) if raw.strip() else None
         except yaml.YAMLError as exc:
             problems.append(f"--set {key}: value {raw!r} is not valid YAML ({_yaml_reason(exc)})")
             continue
@@ -270,7 +285,7 @@ def load_config(path: str | Path | None = None, sets: list[str] = ()) -> Config:
         if not path.is_file():
             raise ConfigError([f"config: file '{path}' does not exist"])
         try:
-            data = yaml.safe_load(path.read_text()) or {}
+            data = load_yaml(path.read_text()) or {}
         except yaml.YAMLError as exc:
             raise ConfigError([f"config: '{path}' is not valid YAML ({_yaml_reason(exc)})"]) from None
         except (OSError, UnicodeDecodeError) as exc:

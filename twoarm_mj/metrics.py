@@ -57,6 +57,7 @@ class Summary:
     saturated_steps: int = 0  # control steps with at least one torque clipped
     model_mismatch: dict | None = None  # {scene key: {"plant": value, "controller": value}}
     stability: dict | None = None  # twoarm_mj.lyapunov.Stability, added by analysis.evaluate
+    backend: str | None = None  # the loop that ran: "native" or "python" (twoarm_mj.native)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -91,7 +92,7 @@ def summarize(result: RunResult) -> Summary:
         max_tracking=_finite_max(pos_err), final_tracking=float(pos_err[-1]),
         max_joint=_finite_max(np.abs(tr["error"]).max(axis=1)), wall_time=result.wall_time)
     saturated = int(np.count_nonzero((tr["sat_leader"] > 0) | (tr["sat_follower"] > 0)))
-    changes: dict = {"saturated_steps": saturated, "model_mismatch": model_mismatch(cfg)}
+    changes: dict = {"saturated_steps": saturated, "model_mismatch": model_mismatch(cfg), "backend": result.backend}
     if result.interrupted:
         t = float(times[-1]) if len(times) else 0.0
         changes.update(verdict=Verdict.INTERRUPTED.value,

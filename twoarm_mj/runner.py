@@ -68,8 +68,8 @@ class Divergence:
 @dataclass(frozen=True)
 class RunResult:
     """A finished run: its config, trace, divergence (None if it ran to the end), wall time [s],
-    the compiled plant it ran on (None for a run read back from its folder), and whether it
-    was interrupted (SIGINT) before its end."""
+    the compiled plant it ran on (None for a run read back from its folder), whether it was
+    interrupted (SIGINT) before its end, and the loop that ran it ("native" or "python")."""
 
     config: Config
     trace: Trace
@@ -77,6 +77,7 @@ class RunResult:
     wall_time: float
     model: mujoco.MjModel | None = None
     interrupted: bool = False
+    backend: str | None = None
 
 
 class Simulation:
@@ -117,7 +118,8 @@ class Simulation:
         cfg, d = self.cfg, self.data
         rows = np.full((self.steps, len(COLUMNS)), np.nan)
         state = _LoopState()
-        loop = self._loop_native if native.use_native(cfg) else self._loop_python
+        backend = "native" if native.use_native(cfg) else "python"
+        loop = self._loop_native if backend == "native" else self._loop_python
         warn0 = _warnings(d)
         start = _time.perf_counter()
         # MuJoCo's own warnings become part of the divergence reason instead of MUJOCO_LOG.TXT
@@ -143,7 +145,7 @@ class Simulation:
         rows[:, col["leader_pose_des"]] = leader_object_pose(self.q_des[:done], cfg)
         rows[:, col["dist_leader"]] = self.dist_b[:done]
         rows[:, col["dist_follower"]] = self.dist_a[:done]
-        return RunResult(cfg, Trace(rows), divergence, wall, self.model, interrupted)
+        return RunResult(cfg, Trace(rows), divergence, wall, self.model, interrupted, backend)
 
     def _loop_native(self, rows: np.ndarray, state: "_LoopState", progress, every: int) -> None:
         """The compiled loop (twoarm_mj/native/loop.c), in chunks of ``every`` steps so that

@@ -36,7 +36,7 @@ import pyarrow.parquet as pq
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from twoarm_mj.config import Config, load_config
+from twoarm_mj.config import Config, load_config, load_yaml
 from twoarm_mj.errors import ConfigError
 
 __all__ = ["SweepSpec", "load_sweep", "expand_points", "run_chunk", "Sweep"]
@@ -127,7 +127,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
     if not path.is_file():
         raise ConfigError([f"sweep: file '{path}' does not exist"])
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path.read_text())
     except yaml.YAMLError as exc:
         raise ConfigError([f"sweep: '{path}' is not valid YAML ({exc})"]) from None
     if not isinstance(data, dict):
@@ -214,8 +214,8 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0) 
     return rows, trace  # type: ignore[return-value]
 
 
-_RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "steps": pa.int64(),
-                 "saturated_steps": pa.int64(), "condition_holds": pa.bool_()}
+_RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "backend": pa.string(),
+                 "steps": pa.int64(), "saturated_steps": pa.int64(), "condition_holds": pa.bool_()}
 
 
 class Sweep:
@@ -242,7 +242,7 @@ class Sweep:
         if self.out.exists() and not resume and any(self.out.iterdir()):
             raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it "
                                "or choose another folder"])
-        if resume and spec_file.is_file() and yaml.safe_load(spec_file.read_text()) != self._resolved():
+        if resume and spec_file.is_file() and load_yaml(spec_file.read_text()) != self._resolved():
             raise ConfigError([f"--resume: '{self.out}' holds a different sweep (its sweep.yaml differs)"])
         (self.out / "chunks").mkdir(parents=True, exist_ok=True)
         spec_file.write_text(yaml.safe_dump(self._resolved(), sort_keys=False))

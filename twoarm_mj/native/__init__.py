@@ -99,14 +99,14 @@ def _cache_dir() -> Path:
 def _build() -> Path:
     include, lib = _mujoco_files()
     cc = os.environ.get("CC", "cc")
-    if shutil.which(cc) is None:
-        raise NativeUnavailable(f"no C compiler ({cc!r}) on PATH to build the native loop; "
-                                "install one or set sim.backend=python")
     source = _SOURCE.read_bytes()
     key = hashlib.sha256(source + f"{mujoco.__version__}|{lib}|{cc}|{sys.platform}".encode()).hexdigest()[:16]
     target = _cache_dir() / f"loop-{key}.so"
     if target.is_file():
         return target
+    if shutil.which(cc) is None:
+        raise NativeUnavailable(f"no C compiler ({cc!r}) on PATH to build the native loop; "
+                                "install one or set sim.backend=python")
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)

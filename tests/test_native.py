@@ -1,0 +1,150 @@
+"""The compiled loop (twoarm_mj/native/loop.c) against the Python reference loop it mirrors."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from twoarm_mj import cli, native
+from twoarm_mj.batched import BatchedRun
+from twoarm_mj.config import load_config
+from twoarm_mj.errors import UserFacingError
+from twoarm_mj.runner import Simulation
+from twoarm_mj.scene import build_model
+
+HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, inertia: 2}, "
+         "{length: 0.5, mass: 10, inertia: 1}]", "scene.object.mass=5"]
+
+# every feature the loop has: both laws, a divergence, disturbances, a controllers' model,
+# sensor bias, noise and filter, torque limits, a control period over several timesteps, and
+# the other integrators
+CASES = {
+    "fig3": ["sim.duration=0.6"],
+    "fig5 diverges": ["leader.kp=100", "follower.kp=100", "leader.kd=20", "follower.kd=20"],
+    "decoupled, disturbed": ["follower.law=decoupled", *HEAVY, "sim.duration=0.6",
+                             "disturbance.follower=[{kind: noise, amplitude: 2, hold: 0.01}]",
+                             "disturbance.leader=[{kind: decay, amplitude: [5, 2, 1], tau: 0.1, start: 0.2}]"],
+    "controller model": ["controller_model={object: {mass: 0.4}, gripper_stiffness: [120, 120, 90]}",
+                         "sim.duration=0.6"],
+    "sensing": ["sensing.force_noise=[0.5, 0.5, 0.05]", "sensing.force_bias=[0.3, -0.2, 0]",
+                "sensing.filter_tau=0.005", "sim.duration=0.6"],
+    "torque limits": ["actuation.follower_torque_limit=[100, 60, 12]",
+                      "actuation.leader_torque_limit=[100, 50, 12]", "sim.duration=0.6"],
+    "Euler, held torques": ["sim.integrator=Euler", "sim.control_period=0.002", "follower.law=decoupled",
+                            "sim.duration=0.6"],
+    "implicitfast": ["sim.integrator=implicitfast", "sim.duration=0.6"],
+}
+
+
+def _pair(sets: list[str]):
+    out = {}
+    for backend in ("python", "native"):
+        out[backend] = Simulation(load_config(None, [*sets, f"sim.backend={backend}"])).run()
+    return out["python"], out["native"]
+
+
+@pytest.mark.parametrize("integrator", ["RK4", "Euler", "implicitfast"])
+def test_the_split_step_is_mj_step_bit_for_bit(integrator):
+    # loop.c runs mj_step's stages itself, so that the laws read the position and velocity
+    # stages the step then reuses; this must be mj_step exactly, for every integrator
+    cfg = load_config(None, [f"sim.integrator={integrator}"])
+    model = build_model(cfg)
+    ours, ref = mujoco.MjData(model), mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    for d in (ours, ref):
+        d.qpos[:] = [0.3, -0.4, 0.2, -0.5, 0.6, 0.1]
+    lib = native.load()
+    for _ in range(200):
+        ours.ctrl[:] = ref.ctrl[:] = rng.normal(0, 20, model.nu)
+        lib.tm_split_step(model._address, ours._address)
+        mujoco.mj_step(model, ref)
+    assert ours.time == ref.time
+    assert np.array_equal(ours.qpos, ref.qpos) and np.array_equal(ours.qvel, ref.qvel)
+    assert np.array_equal(ours.qacc, ref.qacc)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_native_loop_gives_the_python_loops_trace(case):
+    py, nat = _pair(CASES[case])
+    assert (py.backend, nat.backend) == ("python", "native")
+    assert len(py.trace) == len(nat.trace)
+    assert (py.divergence is None) == (nat.divergence is None)
+    if py.divergence is not None:
+        assert (py.divergence.step, py.divergence.reason) == (nat.divergence.step, nat.divergence.reason)
+    a, b = py.trace.data, nat.trace.data
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    # C and numpy round sums differently; over a run that stays below 1e-11 of each column
+    assert np.allclose(a, b, rtol=1e-9, atol=1e-9, equal_nan=True)
+    scale = np.maximum(np.nanmax(np.abs(a), axis=0), 1.0)
+    assert np.nanmax(np.abs(a - b) / scale) < 1e-10
+
+
+def test_the_native_loop_keeps_the_python_loops_saturation_counts():
+    py, nat = _pair(CASES["torque limits"])
+    for name in ("sat_leader", "sat_follower"):
+        assert np.array_equal(py.trace[name], nat.trace[name])
+    assert py.trace["sat_follower"].sum() > 0, "the limits are reached"
+
+
+def test_native_batches_give_the_python_batches_summaries_and_streams():
+    sets = [CASES[c] for c in ("fig3", "fig5 diverges", "controller model", "sensing", "torque limits")]
+    sets += [["follower.law=decoupled", *HEAVY, "sim.duration=0.6"], CASES["decoupled, disturbed"]]
+    out = {}
+    for backend in ("python", "native"):
+        cfgs = [load_config(None, [*s, "sim.duration=0.6", f"sim.backend={backend}"]) for s in sets]
+        runs = [BatchedRun([c for c in cfgs if c.follower.law.value == law], trace_every=40)
+                for law in ("paper", "decoupled")]
+        out[backend] = [(r.run(), r.lambda_2.copy(), r.decimated) for r in runs]
+    verdicts = set()
+    for (sp, lp, dp), (sn, ln, dn) in zip(out["python"], out["native"]):
+        for p, n in zip(sp, sn):
+            assert (p.backend, n.backend) == ("python", "native")
+            verdicts.add(n.verdict)
+            for field in dataclasses.fields(p):
+                a, b = getattr(p, field.name), getattr(n, field.name)
+                if field.name in ("wall_time", "backend"):
+                    continue
+                if isinstance(a, float) and isinstance(b, float):
+                    assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) or (math.isnan(a) and math.isnan(b)), \
+                        field.name
+                else:
+                    assert a == b, field.name
+        assert np.allclose(lp, ln, rtol=1e-9, equal_nan=True)
+        assert dp.keys() == dn.keys()
+        for key in dp:
+            assert np.allclose(dp[key], dn[key], rtol=1e-9, atol=1e-12), key
+    assert {"converged", "diverged"} <= verdicts
+    assert np.isfinite(out["native"][1][1]).all(), "lambda_2 is streamed for the exact decoupled points"
+
+
+@pytest.fixture
+def no_compiler(monkeypatch, tmp_path):
+    """A machine without a C compiler and without a cached build."""
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("TWOARM_MJ_CACHE", str(tmp_path / "cache"))
+    for name, value in (("_LIB", None), ("_ERROR", None), ("_WARNED", False)):
+        monkeypatch.setattr(native, name, value)
+
+
+def test_auto_falls_back_to_python_with_one_notice_and_native_says_why(no_compiler, capsys):
+    auto = load_config(None, ["sim.duration=0.01"])
+    assert Simulation(auto).run().backend == "python"
+    assert Simulation(auto).run().backend == "python"
+    err = capsys.readouterr().err
+    assert err.count("running the Python loop") == 1 and "no-such-cc" in err
+    with pytest.raises(UserFacingError, match="no C compiler"):
+        Simulation(load_config(None, ["sim.duration=0.01", "sim.backend=native"])).run()
+
+
+def test_the_cli_reports_a_missing_compiler_for_backend_native_and_writes_nothing(no_compiler, tmp_path, root):
+    out = tmp_path / "run"
+    res = CliRunner().invoke(cli.app, ["run", str(root / "configs/fig3_critical.yaml"), "--out", str(out),
+                                       "--set", "sim.backend=native", "--set", "sim.duration=0.01"])
+    assert res.exit_code == 1
+    assert "no C compiler" in res.output and "Traceback" not in res.output
+    assert not out.exists()
