@@ -5,6 +5,8 @@
 Prints both per-step wall times and their ratio (the run: dynamics terms, both control laws,
 divergence checks, buffering the trace; the recording is written after the loop and is not
 counted). Best of R repeats for each, interleaved, so background load affects both alike.
+The run uses the compiled loop (``sim.backend=native``, the default where a C compiler is
+found); the Python reference loop's ratio is printed for comparison.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import time
 
 import mujoco
 
-from twoarm_mj.config import load_config
+from twoarm_mj.config import Backend, load_config
 from twoarm_mj.runner import Simulation
 
 
@@ -28,11 +30,11 @@ def bare_step(sim: Simulation, steps: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
-def run_step(cfg, steps: int) -> float:
-    sim = Simulation(cfg)
+def run_step(cfg, steps: int, backend: str) -> float:
+    sim = Simulation(cfg.model_copy(update={"sim": cfg.sim.model_copy(update={"backend": Backend(backend)})}))
     t0 = time.perf_counter()
     result = sim.run()
-    assert result.divergence is None and len(result.trace) == steps
+    assert result.divergence is None and len(result.trace) == steps and result.backend == backend
     return (time.perf_counter() - t0) / steps
 
 
@@ -44,15 +46,17 @@ def main() -> None:
     args = parser.parse_args()
     cfg = load_config(args.config, [f"sim.duration={args.steps * 0.0005}", "sim.timestep=0.0005"])
     sim = Simulation(cfg)
-    bare, ours = [], []
+    bare, ours, ref = [], [], []
     for _ in range(args.repeat):
         bare.append(bare_step(sim, args.steps))
-        ours.append(run_step(cfg, args.steps))
-    b, o = min(bare), min(ours)
+        ours.append(run_step(cfg, args.steps, "native"))
+        ref.append(run_step(cfg, args.steps, "python"))
+    b, o, p = min(bare), min(ours), min(ref)
     print(f"integrator {cfg.sim.integrator.value}, {args.steps} steps, best of {args.repeat}")
-    print(f"bare mj_step      {b * 1e6:8.2f} us/step")
-    print(f"twoarm-mj run     {o * 1e6:8.2f} us/step")
-    print(f"ratio             {o / b:8.2f}")
+    print(f"bare mj_step              {b * 1e6:8.2f} us/step")
+    print(f"twoarm-mj run (native)    {o * 1e6:8.2f} us/step")
+    print(f"  Python reference loop   {p * 1e6:8.2f} us/step   ratio {p / b:6.2f}")
+    print(f"ratio                     {o / b:8.2f}")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,11 @@ Prints two ratios from one process:
   integrator and threads (target <= 1.3). The bare step with ``stage=mjSTAGE_VEL``, which
   the controller needs to read the current state's terms, is printed too;
 - single / batched: the single-run path (``Simulation.run``) per point-step over the batched
-  one (target >= 10).
+  one (target >= 10), for the compiled single run (the default) and for the Python reference
+  loop (``sim.backend=python``).
+Both paths run the compiled loop (twoarm_mj/native). Its batched form runs each point a chunk
+of steps at a time on the batch's threads, so its cost per simulation-step is the physics
+divided by the threads; single / batched is therefore bounded by about the thread count.
 The points are a gain grid around the paper's Fig. 3 scenario (all of them stable).
 """
 
@@ -22,7 +26,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from twoarm_mj.batched import BatchedRun
-from twoarm_mj.config import load_config
+from twoarm_mj.config import Backend, load_config
 from twoarm_mj.runner import Simulation
 
 
@@ -63,18 +67,21 @@ def main() -> None:
         out = run.run()
         r_times.append((time.perf_counter() - t0) / (args.steps * args.nsim))
         assert all(s.steps == args.steps for s in out)
-    single = []
+    single = {"native": [], "python": []}
     for cfg in cfgs[:: max(1, args.nsim // 8)][:8]:
-        sim = Simulation(cfg)
-        t0 = time.perf_counter()
-        sim.run()
-        single.append((time.perf_counter() - t0) / args.steps)
-    b, v, r, s = min(b_times), min(v_times), min(r_times), float(np.median(single))
+        for backend, times in single.items():
+            sim = Simulation(cfg.model_copy(update={"sim": cfg.sim.model_copy(update={"backend": Backend(backend)})}))
+            t0 = time.perf_counter()
+            sim.run()
+            times.append((time.perf_counter() - t0) / args.steps)
+    b, v, r = min(b_times), min(v_times), min(r_times)
+    s, p = float(np.median(single["native"])), float(np.median(single["python"]))
     print(f"{args.nsim} simulations, {args.steps} steps, {args.threads} threads, RK4 0.5 ms")
     print(f"bare Batch.step        {b * 1e6:8.3f} us per simulation-step")
     print(f"  with stage=VEL       {v * 1e6:8.3f} us per simulation-step   (the stages the controller reads)")
     print(f"batched sweep          {r * 1e6:8.3f} us per simulation-step   ratio batched/bare {r / b:6.2f}")
     print(f"single-run path        {s * 1e6:8.3f} us per simulation-step   ratio single/batched {s / r:6.1f}")
+    print(f"  Python reference     {p * 1e6:8.3f} us per simulation-step   ratio single/batched {p / r:6.1f}")
     print(f"sweep throughput       {1 / (r * 6000):8.1f} points/s for 3-s runs (6000 steps)")
 
 

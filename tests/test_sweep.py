@@ -50,10 +50,14 @@ HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, 
          "{length: 0.5, mass: 10, inertia: 1}]", "scene.object.mass=5"]
 
 
-def test_a_batched_point_equals_its_single_run_to_1e_12():
-    """Not bit for bit: Jacobians from cdof and LAPACK solves round differently from
-    mj_jacSite and MuJoCo's factorisation; the summaries agree to about 1e-12. Model error,
-    sensor bias, noise and filter, and torque limits included."""
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_a_batched_point_equals_its_single_run(backend):
+    """native: bit for bit. The batch runs loop.c's control step, the single run's own code, on
+    the same state (MuJoCo's batch is bit-identical to a loop over one MjData per simulation),
+    and the streamed metrics make the same comparisons and sums as the trace's.
+    python: to about 1e-12, not bit for bit: the batched Python loop takes Jacobians from cdof
+    and solves with LAPACK, which round differently from mj_jacSite and MuJoCo's factorisation.
+    Model error, sensor bias, noise and filter, and torque limits included."""
     sets = [["follower.kd=12", "leader.kd=12"], [], ["follower.kp=100", "follower.kd=20"],  # fig4, fig3, diverging
             HEAVY, ["disturbance.follower=[{kind: noise, amplitude: 2, hold: 0.01}]",
                     "disturbance.leader=[{kind: decay, amplitude: [5, 2, 1], tau: 0.1, start: 0.2}]"],
@@ -62,16 +66,20 @@ def test_a_batched_point_equals_its_single_run_to_1e_12():
             ["sensing.force_noise=[0.5, 0.5, 0.05]", "sensing.force_bias=[0.3, -0.2, 0]", "sensing.seed=4"],
             ["sensing.force_noise=[0.5, 0.5, 0.05]", "sensing.filter_tau=0.005"],
             ["actuation.follower_torque_limit=[100, 60, 12]", "actuation.leader_torque_limit=[100, 50, 12]"]]
-    cfgs = [load_config(None, [*s, "sim.duration=0.8"]) for s in sets]
+    cfgs = [load_config(None, [*s, "sim.duration=0.8", f"sim.backend={backend}"]) for s in sets]
     batched = BatchedRun(cfgs).run()
     for cfg, b in zip(cfgs, batched):
         s = summarize(simulate(cfg))
+        assert b.backend == s.backend == backend
         assert (b.verdict, b.steps, b.reason, b.settling_time_force, b.settling_time_position) == \
             (s.verdict, s.steps, s.reason, s.settling_time_force, s.settling_time_position)
         assert (b.saturated_steps, b.model_mismatch) == (s.saturated_steps, s.model_mismatch)
         for name in ("max_force_norm", "final_force_norm", "max_tracking_error", "final_tracking_error",
                      "max_joint_error"):
-            assert math.isclose(getattr(b, name), getattr(s, name), rel_tol=1e-9, abs_tol=1e-12), name
+            if backend == "native":
+                assert getattr(b, name) == getattr(s, name), name
+            else:
+                assert math.isclose(getattr(b, name), getattr(s, name), rel_tol=1e-9, abs_tol=1e-12), name
     assert len({b.verdict for b in batched}) >= 2, "the points cover more than one regime"
 
 

@@ -1,8 +1,14 @@
-"""Many runs at once on ``mujoco.batch.Batch``: the same control laws along a batch axis.
+"""Many runs at once on one MuJoCo batch, with the single run's control laws.
 
-All points of a :class:`BatchedRun` share a model layout, timestep, step count, integrator
-and follower law; each simulation runs on its own compiled model (``set_models``), so masses,
-lengths, stiffness, bases and gravity may differ per point. Each control step:
+All points of a :class:`BatchedRun` share a model layout, timestep, step count, integrator,
+follower law and backend; each simulation runs on its own compiled model (``set_models``), so
+masses, lengths, stiffness, bases and gravity may differ per point.
+
+With the compiled loop (``sim.backend``, :mod:`twoarm_mj.native.batch`) every point runs the
+single run's own C control step on MuJoCo's batch thread pool, and its summary equals the
+single run's bit for bit. The rest of this docstring describes the Python reference path,
+which :func:`~twoarm_mj.native.batch.run_native` mirrors aggregate for aggregate. Each
+control step:
 
 1. the batch's persistent simulations sit at the position and velocity stages of their
    current state (``step(stage=mjSTAGE_VEL)``; the next step continues from them, so these
@@ -23,9 +29,9 @@ notes/control-laws.md), and Q(t,0,0) from :func:`twoarm_mj.error_system.desired_
 computed once per distinct scene, task, law and disturbance (a gain sweep has one). Rows where
 ||X|| + ||Y|| is below NOISE_FLOOR of its running peak are left out.
 
-A point's summary equals the single run's to about 1e-12, not bit for bit: the Jacobians
-come from cdof rather than ``mj_jacSite``, and H_b*^-1 J_g^T F from LAPACK rather than
-MuJoCo's factorisation, which rounds differently.
+On this path a point's summary equals the single run's to about 1e-12, not bit for bit: the
+Jacobians come from cdof rather than ``mj_jacSite``, and H_b*^-1 J_g^T F from LAPACK rather
+than MuJoCo's factorisation, which rounds differently.
 """
 
 from __future__ import annotations
@@ -94,7 +100,7 @@ def _mujoco_warning(warning: np.ndarray, warn0: np.ndarray) -> str | None:
 
 
 class BatchedRun:
-    """The points of one layout (see :func:`layout_key`) as one persistent Batch.
+    """The points of one layout (see :func:`layout_key`) as one batch.
 
     Args:
         configs: the points' configs, all with the same :func:`layout_key`.

@@ -29,7 +29,7 @@ from twoarm_mj.disturbance import DisturbanceConfig
 from twoarm_mj.errors import ConfigError
 from twoarm_mj.fields import Gain3, NonNegNum, Num, Pos, StrictModel, Vec3, exactly_three
 
-class _Loader(yaml.SafeLoader):
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml where PyYAML has it
     """yaml.SafeLoader that also reads exponents without a sign or a dot (1e8, 2.5e3) as floats."""
 
 

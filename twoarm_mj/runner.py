@@ -13,7 +13,12 @@ are held in between):
    any torque limits, to which the disturbances D_b(t), D_a(t) are added (precomputed);
 4. the row is recorded and ``mj_step`` advances the physics by the control period.
 
-Ctrl-C (SIGINT) ends the loop cleanly: the rows done so far are returned, marked interrupted.
+This module's loop is the readable reference; ``sim.backend`` (default ``auto``) runs the same
+steps compiled (:mod:`twoarm_mj.native`, ``native/loop.c``), which fills the same trace to
+about 1e-11 at about the cost of ``mj_step`` alone.
+
+Ctrl-C (SIGINT) ends the loop cleanly: the rows done so far are returned, marked interrupted
+(the compiled loop sees it between chunks of ``every`` steps, about 20 ms).
 
 Divergence is never reset silently: the MJCF disables MuJoCo's auto-reset, and the run stops
 at the first of: a MuJoCo warning (bad qpos/qvel/qacc/ctrl), a non-finite state or torque, a
