@@ -65,7 +65,9 @@ def print_summary(s, target: Path) -> None:
     table.add_row("reason", Text(s.reason))
     if s.diverged_at is not None:
         table.add_row("diverged at", _fmt(s.diverged_at, " s"))
-    table.add_row("steps", f"{s.steps} ({_fmt(s.simulated_time, ' s')} simulated, {_fmt(s.wall_time, ' s', 3)} wall)")
+    loop = f", {s.backend} loop" if s.backend else ""
+    wall = _fmt(s.wall_time, " s", 3)
+    table.add_row("steps", f"{s.steps} ({_fmt(s.simulated_time, ' s')} simulated, {wall} wall{loop})")
     table.add_row("law", s.law)
     table.add_row("max |F| / final |F|", f"{_fmt(s.max_force_norm, ' N')} / {_fmt(s.final_force_norm, ' N', 3)}")
     table.add_row("settling time, force", _fmt(s.settling_time_force, " s"))

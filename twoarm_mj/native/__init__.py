@@ -32,7 +32,7 @@ from twoarm_mj.errors import UserFacingError
 from twoarm_mj.scene import SceneIndex
 from twoarm_mj.trace import COLUMNS, col
 
-__all__ = ["NativeUnavailable", "RunStruct", "load", "use_native", "fill", "ptr"]
+__all__ = ["NativeUnavailable", "RunStruct", "load", "use_native", "fill", "controller", "ptr"]
 
 _SOURCE = Path(__file__).with_name("loop.c")
 # trace groups in loop.c's enum order
@@ -63,7 +63,8 @@ class RunStruct(ctypes.Structure):
         ("kept", _D),
         ("k", _i), ("started", _i), ("det0_set", _i), ("filt_set", _i), ("alive", _i),
         ("det0", _d), ("f", _d * 3), ("fd", _d * 3),
-        ("done", _i), ("code", _i), ("saturated", _i), ("last_f", _i), ("last_p", _i), ("warned", _i * 4), ("warn_info", _i * 4),
+        ("done", _i), ("code", _i), ("saturated", _i), ("last_f", _i), ("last_p", _i),
+        ("warned", _i * 4), ("warn_info", _i * 4),
         ("value", _d), ("max_f", _d), ("max_track", _d), ("max_joint", _d), ("final_f", _d),
         ("final_track", _d), ("lambda_2", _d), ("peak", _d),
     ]
@@ -215,6 +216,10 @@ def fill(r: RunStruct, cfg: Config, model: mujoco.MjModel, ix: SceneIndex, q_sta
 def controller(r: RunStruct, cmodel: mujoco.MjModel, cdata: mujoco.MjData, cfg_belief: Config) -> None:
     """Point the run's controllers at their own model (``controller_model``)."""
     cix = SceneIndex.of(cmodel)
+    layout = (r.qb, r.qa, r.vb, r.va, r.site_a, r.site_g, r.body_a, r.body_g, r.ten_phi)
+    if layout != (cix.qpos_b.start, cix.qpos_a.start, cix.dof_b.start, cix.dof_a.start, cix.site_ee_a,
+                  cix.site_grasp, cix.body_ee_a, cix.body_grasp, cix.tendon_phi):
+        raise ValueError("the controllers' model must have the plant's layout (one MJCF, other values)")
     r.cm, r.cd = cmodel._address, cdata._address
     r.crest_phi = float(cmodel.tendon_lengthspring[cix.tendon_phi][0])
     r.ckpp[:] = cfg_belief.scene.gripper_stiffness
