@@ -159,9 +159,9 @@ class Simulation:
         lib = native.load()
         sensor = ForceSensor(cfg, self.steps)
         r = native.fill(native.RunStruct(), cfg, m, self.index, self.q_b0, self.q_goal,
-                        d.qpos[self.index.qpos_a], self.times, self.belief)
+                        d.qpos[self.index.qpos_a], self.belief)
         if self.belief is not None:
-            native.controller(r, self.cmodel, self.cdata, self.belief)
+            native.controller(r, self.cmodel, self.cdata)
         keep = [np.ascontiguousarray(a, dtype=float) for a in (self.dist_b, self.dist_a, self.times)]
         noise = None if sensor.noise is None else np.ascontiguousarray(sensor.noise)
         r.dist_b, r.dist_a, r.times = (native.ptr(a) for a in keep)

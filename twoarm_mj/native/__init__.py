@@ -52,7 +52,7 @@ class RunStruct(ctypes.Structure):
         ("site_a", _i), ("site_g", _i), ("site_o", _i), ("body_a", _i), ("body_g", _i), ("ten_phi", _i),
         ("kpp", _d * 3), ("rest_phi", _d), ("ckpp", _d * 3), ("crest_phi", _d), ("yaw_b", _d),
         ("kpb", _d * 3), ("kdb", _d * 3), ("kpf", _d * 3), ("kdf", _d * 3),
-        ("law", _i), ("nsub", _i), ("steps", _i), ("chunk_k0", _i),
+        ("law", _i), ("nsub", _i), ("chunk_k0", _i),
         ("q_start", _d * 3), ("q_goal", _d * 3), ("q_init_a", _d * 3), ("move_time", _d),
         ("bias", _d * 3), ("alpha", _d), ("lim_b", _d * 3), ("lim_a", _d * 3),
         ("det_scale", _d), ("vmax", _d), ("fmax", _d), ("det_tol", _d),
@@ -175,7 +175,7 @@ def use_native(cfg: Config) -> bool:
 
 
 def fill(r: RunStruct, cfg: Config, model: mujoco.MjModel, ix: SceneIndex, q_start, q_goal, q_init_a,
-         times: np.ndarray, belief: Config | None = None) -> RunStruct:
+         belief: Config | None = None) -> RunStruct:
     """Layout, gains, reference, sensing, limits and checks of one run, from its config."""
     r.qb, r.qa, r.vb, r.va = ix.qpos_b.start, ix.qpos_a.start, ix.dof_b.start, ix.dof_a.start
     r.ctrl_b[:], r.ctrl_a[:] = [int(i) for i in ix.ctrl_b], [int(i) for i in ix.ctrl_a]
@@ -190,7 +190,6 @@ def fill(r: RunStruct, cfg: Config, model: mujoco.MjModel, ix: SceneIndex, q_sta
     r.kpf[:], r.kdf[:] = cfg.follower.kp, cfg.follower.kd
     r.law = 0 if cfg.follower.law is Law.PAPER else 1
     r.nsub = cfg.sim.substeps
-    r.steps = len(times)
     r.q_start[:], r.q_goal[:], r.q_init_a[:] = (list(map(float, v)) for v in (q_start, q_goal, q_init_a))
     r.move_time = cfg.task.move_time
     s, a = cfg.sensing, cfg.actuation
@@ -213,8 +212,9 @@ def fill(r: RunStruct, cfg: Config, model: mujoco.MjModel, ix: SceneIndex, q_sta
     return r
 
 
-def controller(r: RunStruct, cmodel: mujoco.MjModel, cdata: mujoco.MjData, cfg_belief: Config) -> None:
-    """Point the run's controllers at their own model (``controller_model``)."""
+def controller(r: RunStruct, cmodel: mujoco.MjModel, cdata: mujoco.MjData) -> None:
+    """Point the run's controllers at their own model (``controller_model``); ``fill`` was given
+    their config as ``belief``."""
     cix = SceneIndex.of(cmodel)
     layout = (r.qb, r.qa, r.vb, r.va, r.site_a, r.site_g, r.body_a, r.body_g, r.ten_phi)
     if layout != (cix.qpos_b.start, cix.qpos_a.start, cix.dof_b.start, cix.dof_a.start, cix.site_ee_a,
@@ -222,4 +222,3 @@ def controller(r: RunStruct, cmodel: mujoco.MjModel, cdata: mujoco.MjData, cfg_b
         raise ValueError("the controllers' model must have the plant's layout (one MJCF, other values)")
     r.cm, r.cd = cmodel._address, cdata._address
     r.crest_phi = float(cmodel.tendon_lengthspring[cix.tendon_phi][0])
-    r.ckpp[:] = cfg_belief.scene.gripper_stiffness

@@ -74,14 +74,14 @@ def run_native(run, *, nthread: int, progress: Callable[[int, int], None] | None
     kept = np.full((n, nkeep, 8), np.nan) if nkeep else None
     cdatas = []
     for i, c in enumerate(run.configs):
-        r = native.fill(runs[i], c, run.models[i], ix, run.q_b0[i], run.q_goal[i], run.q_a0[i], times,
+        r = native.fill(runs[i], c, run.models[i], ix, run.q_b0[i], run.q_goal[i], run.q_a0[i],
                         run.beliefs[i] if run.beliefs else None)
         r.times, r.band, r.noise_floor = native.ptr(times), float(run.band[i]), NOISE_FLOOR
         if run.q0 is not None and run.exact[i]:
             r.q0 = native.ptr(run.q0[run.q0_group[i]])
         if run.beliefs and c.controller_model is not None:
             cdatas.append(mujoco.MjData(run.cmodels[i]))
-            native.controller(r, run.cmodels[i], cdatas[-1], run.beliefs[i])
+            native.controller(r, run.cmodels[i], cdatas[-1])
         if kept is not None:
             r.trace_every, r.kept = run.trace_every, native.ptr(kept[i])
     sigma = np.array([c.sensing.force_noise for c in run.configs], float)
@@ -93,11 +93,9 @@ def run_native(run, *, nthread: int, progress: Callable[[int, int], None] | None
         for k0 in range(0, steps, WINDOW):
             k1 = min(k0 + WINDOW, steps)
             t = times[k0:k0 + WINDOW]
-            inputs = []
-            if run.disturbed:
+            if run.disturbed:  # the arrays live until the next chunk, after the C call
                 d_b = np.ascontiguousarray([disturbance_series(c.disturbance, "leader", t) for c in run.configs])
                 d_a = np.ascontiguousarray([disturbance_series(c.disturbance, "follower", t) for c in run.configs])
-                inputs += [d_b, d_a]
             noise = [None if g is None else np.ascontiguousarray(g.standard_normal((WINDOW, 3)) * s)
                      for g, s in zip(rngs, sigma)]
             for i in range(n):
@@ -110,7 +108,7 @@ def run_native(run, *, nthread: int, progress: Callable[[int, int], None] | None
                 status = lib.mjb_status(b)
                 ids = np.array([i for i in range(n) if status[i]])
                 raise mjbatch.SimulationError(ids, lib.mjb_error(b, int(ids[0])).decode())
-            if progress is not None and k1 % every == 0 and k1 < steps:
+            if progress is not None and k1 < steps and k1 // every > k0 // every:
                 progress(k1, steps)
             if not any(r.alive for r in runs):
                 break

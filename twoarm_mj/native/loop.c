@@ -6,7 +6,8 @@
  *   control()    twoarm_mj/runner.py     leader Eqs. 8-10, follower Eqs. 15-17, sensing, limits
  *   check()      twoarm_mj/runner.py     _check, the same codes in the same order
  *   aggregate()  twoarm_mj/batched.py    per-point metrics and the streamed lambda_2 (Eq. 19)
- * tests/test_native.py holds the two to 1e-12. Built and loaded by twoarm_mj/native/__init__.py.
+ * tests/test_native.py holds the two to about 1e-11 (C and numpy round sums differently).
+ * Built and loaded by twoarm_mj/native/__init__.py.
  *
  * Each control step starts with the position and velocity stages at the current state; the
  * laws read them; then step_from_vel() finishes mj_step from there (forward dynamics from the
@@ -35,7 +36,7 @@ typedef struct {           /* one run: its layout, parameters, inputs, loop stat
   double kpp[3], rest_phi, ckpp[3], crest_phi, yaw_b;
   /* laws */
   double kpb[3], kdb[3], kpf[3], kdf[3];
-  int law, nsub, steps, chunk_k0;
+  int law, nsub, chunk_k0;
   /* reference: cubic from q_start to q_goal over move_time; times[k] = k T */
   double q_start[3], q_goal[3], q_init_a[3], move_time;
   /* sensing and actuation */
