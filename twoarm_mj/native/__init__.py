@@ -35,6 +35,8 @@ from twoarm_mj.trace import COLUMNS, col
 __all__ = ["NativeUnavailable", "RunStruct", "load", "use_native", "fill", "controller", "ptr"]
 
 _SOURCE = Path(__file__).with_name("loop.c")
+# no -ffast-math, and no fused multiply-adds: the same arithmetic as the Python loop's, on any CPU
+_FLAGS = ("-O2", "-std=c11", "-ffp-contract=off", "-fPIC", "-shared")
 # trace groups in loop.c's enum order
 _GROUPS = ("time", "force", "force_dot", "error", "error_dot", "leader_pose", "tau_leader", "tau_follower",
            "leader_q", "leader_qd", "follower_q", "follower_qd", "follower_det", "force_meas", "sat_leader",
@@ -101,7 +103,8 @@ def _build() -> Path:
     include, lib = _mujoco_files()
     cc = os.environ.get("CC", "cc")
     source = _SOURCE.read_bytes()
-    key = hashlib.sha256(source + f"{mujoco.__version__}|{lib}|{cc}|{sys.platform}".encode()).hexdigest()[:16]
+    stamp = f"{mujoco.__version__}|{lib}|{cc}|{' '.join(_FLAGS)}|{sys.platform}"
+    key = hashlib.sha256(source + stamp.encode()).hexdigest()[:16]
     target = _cache_dir() / f"loop-{key}.so"
     if target.is_file():
         return target
@@ -111,8 +114,7 @@ def _build() -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)
-    cmd = [cc, "-O2", "-std=c11", "-fPIC", "-shared", "-I", str(include), str(_SOURCE), "-o", tmp, str(lib),
-           f"-Wl,-rpath,{lib.parent}", "-lm"]
+    cmd = [cc, *_FLAGS, "-I", str(include), str(_SOURCE), "-o", tmp, str(lib), f"-Wl,-rpath,{lib.parent}", "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
