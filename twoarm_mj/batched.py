@@ -203,19 +203,20 @@ class BatchedRun:
         """Run every point to its end or its divergence; one Summary per point, in order."""
         if self.native:
             out = run_native(self, nthread=self.nthread, progress=progress, every=every)
-            if progress is not None:
-                progress(self.steps, self.steps)
-            if self.trace_every:
-                self.decimated = _decimated(out["kept"], self.times, self.configs[0].sim.period)
-            self.lambda_2 = out["lambda_2"]
-            return [dataclasses.replace(
-                        self._summary(i, out["done"][i], out["code"][i], out["value"][i], out["warned"][i],
-                                      out["max_f"][i], out["final_f"][i], out["last_f"][i], out["last_p"][i],
-                                      out["max_track"][i], out["final_track"][i], out["max_joint"][i],
-                                      out["wall"] / len(self.configs)),
-                        saturated_steps=int(out["saturated"][i]), model_mismatch=model_mismatch(self.configs[i]),
-                        backend="native")
-                    for i in range(len(self.configs))]
+        else:
+            out = self._run_python(progress, every)
+        if progress is not None:
+            progress(self.steps, self.steps)
+        self.lambda_2 = out["lambda_2"]
+        if self.trace_every:
+            self.decimated = _decimated(out["kept"], self.times, self.configs[0].sim.period)
+        backend = "native" if self.native else "python"
+        return [dataclasses.replace(self._summary(i, out), saturated_steps=int(out["saturated"][i]),
+                                    model_mismatch=model_mismatch(c), backend=backend)
+                for i, c in enumerate(self.configs)]
+
+    def _run_python(self, progress, every: int) -> dict:
+        """The Python reference path; the per-point aggregates as :func:`run_native` returns them."""
         b, ix, m = self.batch, self.index, self.model
         n = b.nsim
         ctrl = b.bind("ctrl")
@@ -307,16 +308,10 @@ class BatchedRun:
                 progress(k + 1, self.steps)
         wall = _time.perf_counter() - start
         self.lambda_2[~self.exact] = np.nan
-        if progress is not None:
-            progress(self.steps, self.steps)
-        if self.trace_every:
-            self.decimated = _decimated(kept, self.times, self.configs[0].sim.period)
-        warned = [_mujoco_warning(b.warning[i], warn0[i]) for i in range(n)]
-        return [dataclasses.replace(
-                    self._summary(i, done[i], code[i], code_value[i], warned[i], max_f[i], final_f[i], last_f[i],
-                                  last_p[i], max_track[i], final_track[i], max_joint[i], wall / n),
-                    saturated_steps=int(saturated[i]), model_mismatch=model_mismatch(self.configs[i]), backend="python")
-                for i in range(n)]
+        return {"done": done, "code": code, "value": code_value, "max_f": max_f, "final_f": final_f,
+                "last_f": last_f, "last_p": last_p, "max_track": max_track, "final_track": final_track,
+                "max_joint": max_joint, "saturated": saturated, "lambda_2": self.lambda_2,
+                "warned": [_mujoco_warning(b.warning[i], warn0[i]) for i in range(n)], "kept": kept, "wall": wall}
 
     def _lambda_2_row(self, k, e, e_dot, F, Fd, react, a_ff, u_b, qd_b, J_g, Jd_g, J_a, H_b, H_a, d_b, d_a, peak):
         """||Q - Q(t,0,0)|| / (||X|| + ||Y||) of row k (NaN below the noise floor), new peak."""
@@ -356,8 +351,10 @@ class BatchedRun:
             value[sel] = v[sel] if isinstance(v, np.ndarray) else v
         return (code != 0) & fresh
 
-    def _summary(self, i, done, code, value, warned, max_f, final_f, last_f, last_p, max_track, final_track,
-                 max_joint, wall) -> Summary:
+    def _summary(self, i: int, out: dict) -> Summary:
+        """Point i's summary from the aggregates of :meth:`run` (one array per name)."""
+        done, code, value, warned = out["done"][i], out["code"][i], out["value"][i], out["warned"][i]
+        last_f, last_p, wall = out["last_f"][i], out["last_p"][i], out["wall"] / len(self.configs)
         cfg = self.configs[i]
         times = self.times
         divergence = None
@@ -375,6 +372,7 @@ class BatchedRun:
 
         finite = lambda x: float(x) if np.isfinite(x) else float("nan")  # noqa: E731
         return make_summary(cfg, steps=int(done), divergence=divergence, t_force=settle(last_f),
-                            t_pos=settle(last_p), max_force=finite(max_f), final_force=float(final_f),
-                            max_tracking=finite(max_track), final_tracking=float(final_track),
-                            max_joint=finite(max_joint), wall_time=wall)
+                            t_pos=settle(last_p), max_force=finite(out["max_f"][i]),
+                            final_force=float(out["final_f"][i]), max_tracking=finite(out["max_track"][i]),
+                            final_tracking=float(out["final_track"][i]), max_joint=finite(out["max_joint"][i]),
+                            wall_time=wall)
