@@ -54,3 +54,12 @@ def test_readme_documents_every_config_key(root):
 def test_a_set_can_open_a_null_section():
     cfg = load_config(None, ["controller_model.object.mass=0.45"])
     assert cfg.controller_model.object.mass == 0.45 and cfg.controller_model.links == cfg.scene.links
+
+
+def test_exponents_without_sign_or_dot_are_floats_in_files_and_overrides(tmp_path):
+    # PyYAML alone (YAML 1.1) reads 1e3 as the string '1e3'; a config would then be refused
+    path = tmp_path / "c.yaml"
+    path.write_text("follower:\n  kp: [1e3, 2.5e3, 4E2]\n")
+    assert load_config(path).follower.kp == (1000.0, 2500.0, 400.0)
+    assert load_config(None, ["leader.kp=9e2", "sim.max_force=1e4"]).leader.kp == (900.0,) * 3
+    assert load_config(None, ["task.move_time=1"]).task.move_time == 1  # integers stay integers

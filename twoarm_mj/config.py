@@ -29,6 +29,13 @@ from twoarm_mj.disturbance import DisturbanceConfig
 from twoarm_mj.errors import ConfigError
 from twoarm_mj.fields import Gain3, NonNegNum, Num, Pos, StrictModel, Vec3, exactly_three
 
+__all__ = [
+    "Config", "SimConfig", "LeaderConfig", "FollowerConfig", "TaskConfig", "SceneConfig",
+    "LinkConfig", "BaseConfig", "Law", "Integrator", "Backend", "load_config", "apply_overrides",
+    "config_reference", "load_yaml",
+]
+
+
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml where PyYAML has it
     """yaml.SafeLoader that also reads exponents without a sign or a dot (1e8, 2.5e3) as floats."""
 
@@ -40,13 +47,6 @@ _Loader.add_implicit_resolver("tag:yaml.org,2002:float",
 def load_yaml(text: str) -> Any:
     """YAML text to Python, with the loader of config files and --set values."""
     return yaml.load(text, Loader=_Loader)
-
-
-__all__ = [
-    "Config", "SimConfig", "LeaderConfig", "FollowerConfig", "TaskConfig", "SceneConfig",
-    "LinkConfig", "BaseConfig", "Law", "Integrator", "Backend", "load_config", "apply_overrides",
-    "config_reference", "load_yaml",
-]
 
 
 class Law(str, enum.Enum):
