@@ -148,3 +148,13 @@ def test_the_cli_reports_a_missing_compiler_for_backend_native_and_writes_nothin
     assert res.exit_code == 1
     assert "no C compiler" in res.output and "Traceback" not in res.output
     assert not out.exists()
+
+
+def test_an_unwritable_cache_is_reported_with_what_to_do(monkeypatch, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")  # a file where the cache folder should be
+    monkeypatch.setenv("TWOARM_MJ_CACHE", str(blocker / "cache"))
+    for name, value in (("_LIB", None), ("_ERROR", None), ("_WARNED", False)):
+        monkeypatch.setattr(native, name, value)
+    with pytest.raises(UserFacingError, match="TWOARM_MJ_CACHE"):
+        native.load()

@@ -139,13 +139,19 @@ def load() -> ctypes.CDLL:
     if _ERROR is not None:
         raise _ERROR
     try:
-        lib = ctypes.CDLL(str(_build()))
-    except OSError as exc:  # a cached build that does not load
-        _ERROR = NativeUnavailable(f"loading the native loop failed: {exc}")
-        raise _ERROR from None
+        path = _build()
     except NativeUnavailable as exc:
         _ERROR = exc
         raise
+    except OSError as exc:  # e.g. a cache folder that cannot be written
+        _ERROR = NativeUnavailable(f"building the native loop in {_cache_dir()} failed ({exc}); "
+                                   "set TWOARM_MJ_CACHE to a writable folder, or sim.backend=python")
+        raise _ERROR from None
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:  # a cached build that does not load
+        _ERROR = NativeUnavailable(f"loading the native loop {path} failed: {exc}")
+        raise _ERROR from None
     lib.tm_sizeof_run.restype = ctypes.c_int
     if lib.tm_sizeof_run() != ctypes.sizeof(RunStruct):
         _ERROR = NativeUnavailable("native loop layout mismatch (tm_run against RunStruct)")
