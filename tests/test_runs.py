@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import CONFIGS, run_config
+from twoarm_mj.batched import BatchedRun
 from twoarm_mj.config import load_config
 from twoarm_mj.metrics import settling_time, summarize
 from twoarm_mj.runner import Simulation, _mujoco_reason, simulate
@@ -110,3 +111,20 @@ def test_settling_time_is_first_time_after_which_values_stay_in_band():
     assert settling_time(np.array([5, 3, 0.5, 0.4, 0.3, 2]), 1.0, t) is None
     assert settling_time(np.zeros(6), 1.0, t) == 0.0
     assert settling_time(np.array([0, 0, np.nan, 0, 0, 0]), 1.0, t) == 1.5
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_a_bad_ctrl_that_mujoco_zeroes_stops_the_run_at_that_step(backend, tmp_path, monkeypatch):
+    # MuJoCo zeroes a ctrl above 1e10 and goes on: without a look at its warning counters
+    # after every step the run would carry on with the leader's torques silently dropped
+    monkeypatch.chdir(tmp_path)
+    cfg = load_config(None, [f"sim.backend={backend}", "sim.duration=0.3", "sim.max_force=1e300",
+                             "sim.max_joint_velocity=1e300",
+                             "disturbance.leader=[{kind: constant, amplitude: [1e12, 0, 0], start: 0.1}]"])
+    result = simulate(cfg)
+    assert result.divergence.step == 200 and result.divergence.time == 0.1
+    assert "MuJoCo warning: bad ctrl" in result.divergence.reason and "ACTUATOR 0" in result.divergence.reason
+    [batched] = BatchedRun([cfg]).run()
+    assert (batched.verdict, batched.steps, batched.diverged_at) == ("diverged", 201, 0.1)
+    assert batched.reason.startswith("MuJoCo warning: bad ctrl")
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -57,8 +57,8 @@ from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_accele
 from twoarm_mj.batched_terms import BatchTerms
 from twoarm_mj.native.batch import run_native
 from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary, model_mismatch
-from twoarm_mj.runner import (BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, NEAR_SINGULAR, NON_FINITE, VELOCITY,
-                              Divergence, divergence_reason)
+from twoarm_mj.runner import (BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, MUJOCO_WARNING, NEAR_SINGULAR, NON_FINITE,
+                              VELOCITY, Divergence, divergence_reason)
 from twoarm_mj.scene import SceneIndex, build_model
 from twoarm_mj.sensing import BatchSensor, BatchTorqueLimits
 from twoarm_mj.trajectory import cubic
@@ -201,10 +201,16 @@ class BatchedRun:
 
     def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 500) -> list[Summary]:
         """Run every point to its end or its divergence; one Summary per point, in order."""
-        if self.native:
-            out = run_native(self, nthread=self.nthread, progress=progress, every=every)
-        else:
-            out = self._run_python(progress, every)
+        # MuJoCo's warnings (also those raised on the batch's threads) are counted per point and
+        # named in its reason; their text would only interleave with the progress bar
+        mujoco.set_mju_user_warning(lambda text: None)
+        try:
+            if self.native:
+                out = run_native(self, nthread=self.nthread, progress=progress, every=every)
+            else:
+                out = self._run_python(progress, every)
+        finally:
+            mujoco.set_mju_user_warning(None)
         if progress is not None:
             progress(self.steps, self.steps)
         self.lambda_2 = out["lambda_2"]
@@ -237,6 +243,7 @@ class BatchedRun:
         last_p = np.full(n, -1)
         final_f, final_track = np.zeros(n), np.zeros(n)
         warn0 = b.warning[:, :, 1].copy()  # [lastinfo, number] per warning
+        bad = [int(w) for w in BAD_WARNINGS]
         b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
         start = _time.perf_counter()
         for k in range(self.steps):
@@ -304,6 +311,9 @@ class BatchedRun:
             ctrl[:, ix.ctrl_a] = tau_a
             b.step(ids=None if alive.all() else np.flatnonzero(alive), nstep=self.substeps,
                    stage=mujoco.mjtStage.mjSTAGE_VEL)
+            warned = alive & (b.warning[:, bad, 1] > warn0[:, bad]).any(axis=1)  # e.g. a zeroed bad ctrl
+            code[warned] = MUJOCO_WARNING
+            alive &= ~warned
             if progress is not None and (k + 1) % every == 0:
                 progress(k + 1, self.steps)
         wall = _time.perf_counter() - start
@@ -362,8 +372,6 @@ class BatchedRun:
             reason = warned or divergence_reason(int(code), float(value), cfg.sim.max_joint_velocity,
                                                  cfg.sim.max_force, cfg.sim.singular_tolerance)
             divergence = Divergence(float(times[done - 1]), int(done - 1), reason)
-        elif warned:  # a warning on the very last step
-            divergence = Divergence(float(done * cfg.sim.period), int(done - 1), warned)
 
         def settle(last):
             if last < 0:

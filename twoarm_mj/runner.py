@@ -141,8 +141,6 @@ class Simulation:
         if state.code:
             reason = _mujoco_reason(d, warn0, messages) or divergence_reason(state.code, state.value, *limits_div)
             divergence = Divergence(float(self.times[done - 1]), done - 1, reason)
-        elif not interrupted and (reason := _mujoco_reason(d, warn0, messages)):
-            divergence = Divergence(float(d.time), done - 1, reason)  # a warning on the last step
         wall = _time.perf_counter() - start
         if progress is not None:
             progress(self.steps if divergence is None and not interrupted else done, self.steps)
@@ -191,7 +189,7 @@ class Simulation:
         c_qb, c_qdb, c_qa, c_qda, c_det = (col[g] for g in ("leader_q", "leader_qd", "follower_q",
                                                              "follower_qd", "follower_det"))
         c_meas, c_sb, c_sa = col["force_meas"], col["sat_leader"].start, col["sat_follower"].start
-        det0 = None
+        det0, warn0 = None, _warnings(d)
         for k in range(self.steps):
             mujoco.mj_fwdPosition(m, d)
             mujoco.mj_fwdVelocity(m, d)
@@ -234,6 +232,9 @@ class Simulation:
             d.ctrl[ix.ctrl_b] = tau_b + self.dist_b[k]
             d.ctrl[ix.ctrl_a] = tau_a + self.dist_a[k]
             mujoco.mj_step(m, d, nsub)
+            if _warnings(d) != warn0:  # the step raised a MuJoCo warning: row k diverged
+                state.code = MUJOCO_WARNING
+                return
             if progress is not None and state.done % every == 0:
                 progress(state.done, self.steps)
 
@@ -255,8 +256,9 @@ def _warnings(d: mujoco.MjData) -> dict:
 def _mujoco_reason(d: mujoco.MjData, warn0: dict, messages: list[str] | None = None) -> str | None:
     """MuJoCo's own account of a bad state, if its warning counters rose since ``warn0``.
 
-    With auto-reset disabled such a warning always leaves a NaN, Inf or |x| > 1e10 in the
-    state, which :func:`_check` sees at the next step; the counters are read only then.
+    The loops read the counters after every step: with auto-reset disabled a bad qpos, qvel
+    or qacc leaves a NaN, Inf or |x| > 1e10 in the state, but a bad ctrl is zeroed and the
+    simulation goes on, which must not pass as a run.
     """
     for w, what in BAD_WARNINGS.items():
         if d.warning[w].number > warn0[w]:
@@ -265,7 +267,8 @@ def _mujoco_reason(d: mujoco.MjData, warn0: dict, messages: list[str] | None = N
     return None
 
 
-NON_FINITE, VELOCITY, FORCE, NEAR_SINGULAR, CROSSED, BAD_TORQUE = range(1, 7)  # divergence codes
+# divergence codes (native/loop.c has the same)
+NON_FINITE, VELOCITY, FORCE, NEAR_SINGULAR, CROSSED, BAD_TORQUE, MUJOCO_WARNING = range(1, 8)
 
 
 def divergence_reason(code: int, value: float, vmax: float, fmax: float, det_tol: float) -> str:
@@ -282,6 +285,8 @@ def divergence_reason(code: int, value: float, vmax: float, fmax: float, det_tol
                 f"sim.singular_tolerance = {det_tol:g})")
     if code == BAD_TORQUE:
         return "non-finite torque (singular matrix in a control law)"
+    if code == MUJOCO_WARNING:  # the callers give MuJoCo's own text first
+        return "MuJoCo warning (bad qpos, qvel, qacc or ctrl)"
     raise ValueError(f"unknown divergence code {code}")
 
 

@@ -22,7 +22,7 @@
 #include <mujoco/mjbatch.h>
 
 enum { PAPER = 0, DECOUPLED = 1 };
-enum { NON_FINITE = 1, VELOCITY, FORCE, NEAR_SINGULAR, CROSSED, BAD_TORQUE };  /* runner.py */
+enum { NON_FINITE = 1, VELOCITY, FORCE, NEAR_SINGULAR, CROSSED, BAD_TORQUE, MUJOCO_WARNING };  /* runner.py */
 /* trace column groups written here; their first column comes from twoarm_mj.trace.col */
 enum { C_TIME, C_F, C_FD, C_E, C_ED, C_POSE, C_TB, C_TA, C_QB, C_QDB, C_QA, C_QDA, C_DET, C_FM,
        C_SATB, C_SATA, NGROUP };
@@ -377,14 +377,18 @@ static void write_row(const mjData* d, const tm_run* p, const step_t* s, int k) 
   row[c[C_SATA]] = s->sat_a;
 }
 
-static void watch_warnings(const mjData* d, tm_run* p, const int before[NWARN]) {
+/* record the bad-state warnings MuJoCo raised since the counts in before; 1 if any */
+static int watch_warnings(const mjData* d, tm_run* p, const int before[NWARN]) {
   static const int which[NWARN] = {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_BADCTRL};
+  int any = 0;
   for (int i = 0; i < NWARN; i++) {
     if (d->warning[which[i]].number > before[i]) {
       p->warned[i] = 1;
       p->warn_info[i] = d->warning[which[i]].lastinfo;
+      any = 1;
     }
   }
+  return any;
 }
 
 static void warning_counts(const mjData* d, int out[NWARN]) {
@@ -395,6 +399,8 @@ static void warning_counts(const mjData* d, int out[NWARN]) {
 /* Single run: control steps k .. k1 - 1 (or to a divergence) with the trace in p->rows.
  * Returns the divergence code (0: none); p->done counts the rows written. */
 int tm_run_steps(const mjModel* m, mjData* d, tm_run* p, int k1) {
+  int before[NWARN];
+  warning_counts(d, before);
   for (int k = p->k; k < k1; k++) {
     step_t s;
     stages_pos_vel(m, d);
@@ -405,6 +411,7 @@ int tm_run_steps(const mjModel* m, mjData* d, tm_run* p, int k1) {
     if (!p->det0_set) { p->det0 = s.det; p->det0_set = 1; }
     if (check(m, d, p, &s)) return p->code;
     actuate(m, d, p, &s, k);
+    if (watch_warnings(d, p, before)) return p->code = MUJOCO_WARNING;  /* e.g. a zeroed bad ctrl */
   }
   return 0;
 }
@@ -502,9 +509,8 @@ static void run_chunk(const mjModel* m, mjData* d, int sim, void* arg) {
     if (!p->det0_set) { p->det0 = s.det; p->det0_set = 1; }
     if (check(m, d, p, &s)) { p->alive = 0; break; }
     actuate(m, d, p, &s, k);
-    watch_warnings(d, p, before);
+    if (watch_warnings(d, p, before)) { p->code = MUJOCO_WARNING; p->alive = 0; break; }
   }
-  watch_warnings(d, p, before);
 }
 
 /* Batched runs: every live simulation's control steps up to k1, on the batch's threads. */
