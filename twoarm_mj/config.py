@@ -81,8 +81,8 @@ class SimConfig(StrictModel):
 
     control_period: Pos | None = Field(
         None, description="controller period, a whole number of timesteps; torques held in between [s] (default: timestep)")
-    backend: Backend = Field(
-        Backend.AUTO, description="control loop: native (compiled C), python, or auto (native where a C compiler is found)")
+    backend: Backend = Field(Backend.AUTO, description=(
+        "control loop: native (compiled C), python, or auto (native where a C compiler is found)"))
 
     @field_validator("duration")
     @classmethod
