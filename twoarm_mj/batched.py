@@ -60,12 +60,12 @@ from twoarm_mj.metrics import POSITION_BAND, Summary, force_band, make_summary, 
 from twoarm_mj.runner import (BAD_WARNINGS, BAD_TORQUE, CROSSED, FORCE, MUJOCO_WARNING, NEAR_SINGULAR, NON_FINITE,
                               VELOCITY, Divergence, divergence_reason)
 from twoarm_mj.scene import SceneIndex, build_model
-from twoarm_mj.sensing import BatchSensor, BatchTorqueLimits
+from twoarm_mj.sensing import NOISE_WINDOW, BatchSensor, BatchTorqueLimits
 from twoarm_mj.trajectory import cubic
 
 __all__ = ["BatchedRun", "layout_key"]
 
-_WINDOW = 500  # steps of disturbance signals generated at a time (O(points x window) memory)
+_WINDOW = NOISE_WINDOW  # steps of disturbance signals generated at a time (O(points x window) memory)
 _Q0_BUDGET = 256 * 2**20  # bytes of Q(t,0,0) series kept for streaming lambda_2
 
 
@@ -192,7 +192,7 @@ class BatchedRun:
             disturbance_series(self.configs[i].disturbance, "follower", self.times), grid_step=0.005)
             for i in firsts])
 
-    def _disturbances(self, k0: int) -> tuple[np.ndarray, np.ndarray]:
+    def disturbances(self, k0: int) -> tuple[np.ndarray, np.ndarray]:
         """D_b, D_a (n, window, 3) for steps k0 .. k0 + window, from the single run's function."""
         t = self.times[k0:k0 + _WINDOW]
         d_b = np.stack([disturbance_series(c.disturbance, "leader", t) for c in self.configs])
@@ -248,7 +248,7 @@ class BatchedRun:
         start = _time.perf_counter()
         for k in range(self.steps):
             if k % _WINDOW == 0:
-                d_b_win, d_a_win = self._disturbances(k) if self.disturbed else (None, None)
+                d_b_win, d_a_win = self.disturbances(k) if self.disturbed else (None, None)
             t = self.times[k]
             plant = terms.update()
             q_b, qd_b, qd_a = plant.qpos[:, ix.qpos_b], plant.qd_b, plant.qd_a

@@ -19,7 +19,15 @@ import numpy as np
 
 from twoarm_mj.config import Config
 
-__all__ = ["ForceSensor", "TorqueLimits", "BatchSensor", "BatchTorqueLimits"]
+__all__ = ["ForceSensor", "TorqueLimits", "BatchSensor", "BatchTorqueLimits", "filter_alpha", "NOISE_WINDOW"]
+
+NOISE_WINDOW = 500  # control steps of sensor noise a batch draws at a time
+
+
+def filter_alpha(cfg: Config) -> float | None:
+    """The filter's alpha = 1 - exp(-T/tau) for the control period T, or None without a filter."""
+    tau = cfg.sensing.filter_tau
+    return 1.0 - math.exp(-cfg.sim.period / tau) if tau > 0 else None
 
 
 class ForceSensor:
@@ -33,7 +41,7 @@ class ForceSensor:
         if sigma.any():
             rng = np.random.default_rng(np.random.SeedSequence([s.seed, 101]))
             self.noise = rng.standard_normal((steps, 3)) * sigma
-        self.alpha = 1.0 - math.exp(-cfg.sim.period / s.filter_tau) if s.filter_tau > 0 else None
+        self.alpha = filter_alpha(cfg)
         self.active = bool(self.bias.any()) or self.noise is not None or self.alpha is not None
         self._f = self._fd = None
 
@@ -87,19 +95,21 @@ class BatchSensor:
         self.sigma = np.array([c.sensing.force_noise for c in configs], float)
         self._rngs = [np.random.default_rng(np.random.SeedSequence([c.sensing.seed, 101])) if s.any() else None
                       for c, s in zip(configs, self.sigma)]
-        self.alpha = np.array([1.0 - math.exp(-c.sim.period / c.sensing.filter_tau) if c.sensing.filter_tau > 0
-                               else np.nan for c in configs])
+        self.alpha = np.array([np.nan if (a := filter_alpha(c)) is None else a for c in configs])
         self.filtered = ~np.isnan(self.alpha)
         self.active = bool(self.bias.any() or self.sigma.any() or self.filtered.any())
         self._noise = np.zeros((len(configs), 0, 3))
         self._k0 = 0
         self._f = self._fd = None
 
-    def _noise_at(self, k: int, window: int = 500) -> np.ndarray:
+    def noise_window(self) -> np.ndarray:
+        """Each point's noise for the next NOISE_WINDOW control steps, (n, NOISE_WINDOW, 3)."""
+        return np.stack([np.zeros((NOISE_WINDOW, 3)) if rng is None else rng.standard_normal((NOISE_WINDOW, 3)) * s
+                         for rng, s in zip(self._rngs, self.sigma)])
+
+    def _noise_at(self, k: int) -> np.ndarray:
         if k - self._k0 >= self._noise.shape[1]:
-            self._k0 = k
-            self._noise = np.stack([np.zeros((window, 3)) if rng is None else rng.standard_normal((window, 3)) * s
-                                    for rng, s in zip(self._rngs, self.sigma)])
+            self._k0, self._noise = k, self.noise_window()
         return self._noise[:, k - self._k0]
 
     def read(self, k: int, F: np.ndarray, Fd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

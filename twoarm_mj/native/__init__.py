@@ -30,6 +30,7 @@ import numpy as np
 from twoarm_mj.config import Backend, Config, Law
 from twoarm_mj.errors import UserFacingError
 from twoarm_mj.scene import SceneIndex
+from twoarm_mj.sensing import filter_alpha
 from twoarm_mj.trace import COLUMNS, col
 
 __all__ = ["NativeUnavailable", "RunStruct", "load", "use_native", "fill", "controller", "ptr"]
@@ -202,7 +203,7 @@ def fill(r: RunStruct, cfg: Config, model: mujoco.MjModel, ix: SceneIndex, q_sta
     r.move_time = cfg.task.move_time
     s, a = cfg.sensing, cfg.actuation
     r.bias[:] = s.force_bias
-    r.alpha = 1.0 - math.exp(-cfg.sim.period / s.filter_tau) if s.filter_tau > 0 else -1.0
+    r.alpha = -1.0 if (alpha := filter_alpha(cfg)) is None else alpha
     r.lim_b[:] = [math.inf] * 3 if a.leader_torque_limit is None else a.leader_torque_limit
     r.lim_a[:] = [math.inf] * 3 if a.follower_torque_limit is None else a.follower_torque_limit
     l1, l2, l3 = (link.length for link in cfg.scene.links)

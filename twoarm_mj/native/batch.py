@@ -4,8 +4,9 @@ The batch (``mjb_makeBatch`` with ``mjb_setModels``: each point on its own compi
 loop.c's ``run_chunk`` on every simulation through ``mjb_apply``, on MuJoCo's thread pool: the
 state row is loaded into a thread's mjData, the point's control steps run to the end of the
 chunk (or to its divergence) with its aggregates updated in place, and the row is saved. A
-chunk is ``WINDOW`` steps, the window in which the disturbances and the sensor noise are drawn
-in Python, exactly as :class:`twoarm_mj.batched.BatchedRun` draws them.
+chunk is ``NOISE_WINDOW`` steps, the window in which the disturbances and the sensor noise are
+drawn in Python, by the Python path's own :meth:`~twoarm_mj.batched.BatchedRun.disturbances`
+and :meth:`~twoarm_mj.sensing.BatchSensor.noise_window`.
 """
 
 from __future__ import annotations
@@ -19,13 +20,11 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from twoarm_mj import native
-from twoarm_mj.disturbance import disturbance_series
 from twoarm_mj.lyapunov import NOISE_FLOOR
 from twoarm_mj.runner import BAD_WARNINGS
+from twoarm_mj.sensing import NOISE_WINDOW, BatchSensor
 
-__all__ = ["run_native", "WINDOW"]
-
-WINDOW = 500  # steps per chunk: disturbance and noise windows, progress and Ctrl-C granularity
+__all__ = ["run_native"]
 
 
 class _Config(ctypes.Structure):
@@ -84,26 +83,22 @@ def run_native(run, *, nthread: int, progress: Callable[[int, int], None] | None
             native.controller(r, run.cmodels[i], cdatas[-1])
         if kept is not None:
             r.trace_every, r.kept = run.trace_every, native.ptr(kept[i])
-    sigma = np.array([c.sensing.force_noise for c in run.configs], float)
-    rngs = [np.random.default_rng(np.random.SeedSequence([c.sensing.seed, 101])) if s.any() else None
-            for c, s in zip(run.configs, sigma)]
+    sensor = BatchSensor(run.configs, steps)
+    noisy = sensor.sigma.any(axis=1)
     b, models_ref = _make_batch(lib, run.model, run.models, nthread)
     start = _time.perf_counter()
     try:
-        for k0 in range(0, steps, WINDOW):
-            k1 = min(k0 + WINDOW, steps)
-            t = times[k0:k0 + WINDOW]
-            if run.disturbed:  # the arrays live until the next chunk, after the C call
-                d_b = np.ascontiguousarray([disturbance_series(c.disturbance, "leader", t) for c in run.configs])
-                d_a = np.ascontiguousarray([disturbance_series(c.disturbance, "follower", t) for c in run.configs])
-            noise = [None if g is None else np.ascontiguousarray(g.standard_normal((WINDOW, 3)) * s)
-                     for g, s in zip(rngs, sigma)]
+        for k0 in range(0, steps, NOISE_WINDOW):
+            k1 = min(k0 + NOISE_WINDOW, steps)
+            # the windows live until the next chunk, after the C call
+            d_b, d_a = run.disturbances(k0) if run.disturbed else (None, None)
+            noise = sensor.noise_window() if noisy.any() else None
             for i in range(n):
                 r = runs[i]
                 r.chunk_k0 = k0
-                if run.disturbed:
+                if d_b is not None:
                     r.dist_b, r.dist_a = native.ptr(d_b[i]), native.ptr(d_a[i])
-                r.noise = native.ptr(noise[i])
+                r.noise = native.ptr(noise[i]) if noisy[i] else None
             if lib.tm_batch_steps(b, runs, k1):
                 status = lib.mjb_status(b)
                 ids = np.array([i for i in range(n) if status[i]])

@@ -377,14 +377,15 @@ static void write_row(const mjData* d, const tm_run* p, const step_t* s, int k) 
   row[c[C_SATA]] = s->sat_a;
 }
 
+static const int WARNINGS[NWARN] = {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_BADCTRL};
+
 /* record the bad-state warnings MuJoCo raised since the counts in before; 1 if any */
 static int watch_warnings(const mjData* d, tm_run* p, const int before[NWARN]) {
-  static const int which[NWARN] = {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_BADCTRL};
   int any = 0;
   for (int i = 0; i < NWARN; i++) {
-    if (d->warning[which[i]].number > before[i]) {
+    if (d->warning[WARNINGS[i]].number > before[i]) {
       p->warned[i] = 1;
-      p->warn_info[i] = d->warning[which[i]].lastinfo;
+      p->warn_info[i] = d->warning[WARNINGS[i]].lastinfo;
       any = 1;
     }
   }
@@ -392,8 +393,18 @@ static int watch_warnings(const mjData* d, tm_run* p, const int before[NWARN]) {
 }
 
 static void warning_counts(const mjData* d, int out[NWARN]) {
-  static const int which[NWARN] = {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_BADCTRL};
-  for (int i = 0; i < NWARN; i++) out[i] = d->warning[which[i]].number;
+  for (int i = 0; i < NWARN; i++) out[i] = d->warning[WARNINGS[i]].number;
+}
+
+/* after row k is recorded: the checks, the physics step, MuJoCo's warnings; the divergence code */
+static int finish_step(const mjModel* m, mjData* d, tm_run* p, const step_t* s, int k,
+                       const int before[NWARN]) {
+  p->k = k + 1;
+  if (!p->det0_set) { p->det0 = s->det; p->det0_set = 1; }
+  if (check(m, d, p, s)) return p->code;
+  actuate(m, d, p, s, k);
+  if (watch_warnings(d, p, before)) return p->code = MUJOCO_WARNING;  /* e.g. a zeroed bad ctrl */
+  return 0;
 }
 
 /* Single run: control steps k .. k1 - 1 (or to a divergence) with the trace in p->rows.
@@ -407,11 +418,7 @@ int tm_run_steps(const mjModel* m, mjData* d, tm_run* p, int k1) {
     control(m, d, p, k, &s);
     write_row(d, p, &s, k);
     p->done = k + 1;
-    p->k = k + 1;
-    if (!p->det0_set) { p->det0 = s.det; p->det0_set = 1; }
-    if (check(m, d, p, &s)) return p->code;
-    actuate(m, d, p, &s, k);
-    if (watch_warnings(d, p, before)) return p->code = MUJOCO_WARNING;  /* e.g. a zeroed bad ctrl */
+    if (finish_step(m, d, p, &s, k, before)) return p->code;
   }
   return 0;
 }
@@ -505,11 +512,7 @@ static void run_chunk(const mjModel* m, mjData* d, int sim, void* arg) {
     control(m, d, p, k, &s);
     if (s.sat_b || s.sat_a) p->saturated++;
     aggregate(m, d, p, &s, k);
-    p->k = k + 1;
-    if (!p->det0_set) { p->det0 = s.det; p->det0_set = 1; }
-    if (check(m, d, p, &s)) { p->alive = 0; break; }
-    actuate(m, d, p, &s, k);
-    if (watch_warnings(d, p, before)) { p->code = MUJOCO_WARNING; p->alive = 0; break; }
+    if (finish_step(m, d, p, &s, k, before)) { p->alive = 0; break; }
   }
 }
 
