@@ -127,6 +127,7 @@ def figures(
 
     def body() -> None:
         from twoarm_mj.figures import PAPER_FIGURES, compare_figure, run_figure, save
+        from twoarm_mj.ownership import check_overwritable, write_marker
         from twoarm_mj.rundir import run_or_reuse
 
         paths = {key: configs_dir / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
@@ -134,7 +135,10 @@ def figures(
                    for p in paths.values() if not p.is_file()]
         if missing:
             raise ConfigError(missing)
+        names = [f"{key}.png" for key in PAPER_FIGURES] + ["compare.png"]
+        check_overwritable(out_dir, "figures", names)  # before any simulation
         out_dir.mkdir(parents=True, exist_ok=True)
+        write_marker(out_dir, "figures", names)
         panels = []
         for key, (stem, title) in PAPER_FIGURES.items():
             stored, reused = run_or_reuse(load_config(paths[key]), runs_dir / stem, force=force)

@@ -17,11 +17,12 @@ from twoarm_mj.config import Config, load_config
 from twoarm_mj.errors import ConfigError
 from twoarm_mj.analysis import evaluate
 from twoarm_mj.metrics import Summary
+from twoarm_mj.ownership import check_replaceable, read_marker, write_marker
 from twoarm_mj.recording import write_recording
 from twoarm_mj.runner import RunResult, simulate
 from twoarm_mj.trace import Trace
 
-__all__ = ["write_run", "read_run", "StoredRun", "run_or_reuse", "FILES"]
+__all__ = ["write_run", "read_run", "StoredRun", "run_or_reuse", "check_target", "FILES"]
 
 FILES = ("trace.parquet", "summary.json", "config.yaml", "recording.rrd")
 
@@ -47,10 +48,14 @@ def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plo
     check_target(out, force=force)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    if tmp.exists():
+    if tmp.exists() or tmp.is_symlink():  # left by a killed process of the same pid
+        if tmp.is_symlink() or read_marker(tmp) is None:
+            raise ConfigError([f"--out: '{tmp}' is in the way and was not written by twoarm-mj; move it"])
         shutil.rmtree(tmp)
     tmp.mkdir()
     try:
+        files = [*FILES[:3], *(["recording.rrd"] if recording else []), *(["plot.png"] if plot else [])]
+        write_marker(tmp, "run", files)
         evaluation = evaluate(result)
         summary = evaluation.summary
         result.trace.write_parquet(tmp / "trace.parquet")
@@ -64,11 +69,12 @@ def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plo
             save(run_figure(result.trace, summary, result.config, title=out.name), tmp / "plot.png")
         old = None
         if out.exists():
+            check_target(out, force=force)  # again: the folder may have changed while we ran
             old = out.with_name(f".{out.name}.{os.getpid()}.old")
             os.replace(out, old)
         os.replace(tmp, out)
         if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            shutil.rmtree(old, ignore_errors=True)  # verified above: only what twoarm-mj wrote
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -99,9 +105,9 @@ def read_run(path: str | Path) -> StoredRun:
 
 
 def check_target(out: Path, *, force: bool) -> None:
-    """Refuse to write into an existing path unless forced (nothing is overwritten by surprise)."""
-    if out.exists() and not force:
-        raise ConfigError([f"--out: '{out}' already exists; pass --force to replace it, or choose another folder"])
+    """Refuse a run folder target that writing there would lose (see :mod:`twoarm_mj.ownership`):
+    an existing run folder of twoarm-mj is replaced only with ``force``, anything else never."""
+    check_replaceable(Path(out), "run", force=force)
 
 
 def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force: bool = False) -> tuple[StoredRun, bool]:
@@ -119,7 +125,11 @@ def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force:
             return stored, True
     except ConfigError:
         pass  # missing, partial or from another version: simulate afresh
-    if out.exists() and not force:
-        raise ConfigError([f"'{out}' holds another run than this config's; pass --force to replace it"])
-    write_run(simulate(cfg), out, recording=recording, force=True)
+    try:
+        check_target(out, force=force)
+    except ConfigError as exc:
+        if force or read_marker(out) is None:
+            raise
+        raise ConfigError([f"'{out}' holds another run than this config's; pass --force to replace it"]) from exc
+    write_run(simulate(cfg), out, recording=recording, force=force)
     return read_run(out), False

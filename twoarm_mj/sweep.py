@@ -38,6 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from twoarm_mj.config import Config, load_config, load_yaml
 from twoarm_mj.errors import ConfigError
+from twoarm_mj.ownership import check_replaceable, read_marker, write_marker
 
 __all__ = ["SweepSpec", "load_sweep", "expand_points", "run_chunk", "Sweep"]
 
@@ -214,6 +215,7 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0) 
     return rows, trace  # type: ignore[return-value]
 
 
+SWEEP_FILES = ("sweep.yaml", "chunks", "traces", "results.parquet", "map.png")  # what a sweep folder holds
 _RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "backend": pa.string(),
                  "steps": pa.int64(), "saturated_steps": pa.int64(), "condition_holds": pa.bool_()}
 
@@ -239,12 +241,19 @@ class Sweep:
     def prepare(self, *, resume: bool) -> None:
         """Create the output folder; a sweep's folder is reused only with resume."""
         spec_file = self.out / "sweep.yaml"
-        if self.out.exists() and not resume and any(self.out.iterdir()):
-            raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it "
-                               "or choose another folder"])
+        try:
+            check_replaceable(self.out, "sweep", force=False)  # new, empty, or refused
+        except ConfigError:
+            ours = read_marker(self.out) if self.out.is_dir() and not self.out.is_symlink() else None
+            if ours is None or ours.get("kind") != "sweep":
+                raise
+            if not resume:
+                raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it "
+                                   "or choose another folder"]) from None
         if resume and spec_file.is_file() and load_yaml(spec_file.read_text()) != self._resolved():
             raise ConfigError([f"--resume: '{self.out}' holds a different sweep (its sweep.yaml differs)"])
         (self.out / "chunks").mkdir(parents=True, exist_ok=True)
+        write_marker(self.out, "sweep", SWEEP_FILES)
         spec_file.write_text(yaml.safe_dump(self._resolved(), sort_keys=False))
 
     def _resolved(self) -> dict:
