@@ -23,9 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from twoarm_mj.config import load_config
-from twoarm_mj.rundir import write_run
-from twoarm_mj.runner import simulate
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.io.rundir import write_run
+from twoarm_mj.loop import simulate
 
 
 def cli_wall(config: str, out: Path, recording: bool) -> float:

@@ -16,14 +16,14 @@ import time
 
 import mujoco
 
-from twoarm_mj.config import Backend, load_config
-from twoarm_mj.runner import Simulation
+from twoarm_mj.model.config import Backend
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.loop import Simulation
 
 
 def bare_step(sim: Simulation, steps: int) -> float:
     """Seconds per step of mj_step alone from the run's initial state, constant ctrl."""
-    m, d = sim.model, mujoco.MjData(sim.model)
-    d.qpos[:] = sim.data.qpos
+    m, d = sim.model, sim.params.initial_data()
     t0 = time.perf_counter()
     for _ in range(steps):
         mujoco.mj_step(m, d)

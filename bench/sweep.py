@@ -1,19 +1,18 @@
-"""Batched sweep cost per simulation-step against a bare ``Batch.step``, and against single runs.
+"""A compiled sweep's cost per simulation-step against bare MuJoCo batch physics, in one process.
 
-    python bench/sweep.py [--nsim 1024] [--steps 400] [--threads 2]
+    python bench/sweep.py [--nsim 1024] [--steps 400] [--threads 2] [--repeat 3]
 
-Prints two ratios from one process:
-- batched / bare: a BatchedRun step (terms from bound fields, both laws along the batch axis,
-  checks, per-point aggregates) over a bare ``Batch.step()`` of the same models, batch size,
-  integrator and threads (target <= 1.3). The bare step with ``stage=mjSTAGE_VEL``, which
-  the controller needs to read the current state's terms, is printed too;
-- single / batched: the single-run path (``Simulation.run``) per point-step over the batched
-  one (target >= 10), for the compiled single run (the default) and for the Python reference
-  loop (``sim.backend=python``).
-Both paths run the compiled loop (twoarm_mj/native). Its batched form runs each point a chunk
-of steps at a time on the batch's threads, so its cost per simulation-step is the physics
-divided by the threads; single / batched is therefore bounded by about the thread count.
-The points are a gain grid around the paper's Fig. 3 scenario (all of them stable).
+The points are a gain grid around the paper's Fig. 3 scenario (all stable), each on its own
+model as in a sweep. Printed, best of R interleaved repeats of each:
+
+- bare ``Batch.step(nstep=N)``: the same models, batch size, integrator and threads, all N
+  steps in one call: the best way to do the bare job, and the baseline of every ratio;
+- bare ``Batch.step()`` called N times (what a Python-side controller would pay per step);
+- the sweep's batch (:func:`twoarm_mj.loop.native.run_batch`: terms, both laws, checks and
+  streamed metrics in C, windows of inputs from Python), per simulation-step;
+- per-core efficiency: the sweep's cost per simulation-step times the threads over a bare
+  single ``mj_step`` (1.0: every core does nothing but physics);
+- the single-run path (``simulate``, compiled and reference) per step, over the batch's.
 """
 
 from __future__ import annotations
@@ -25,9 +24,12 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from twoarm_mj.batched import BatchedRun
-from twoarm_mj.config import Backend, load_config
-from twoarm_mj.runner import Simulation
+from twoarm_mj import load_config
+from twoarm_mj.analysis.metrics import POSITION_BAND, force_band
+from twoarm_mj.loop import Simulation
+from twoarm_mj.loop.native import run_batch
+from twoarm_mj.loop.params import LoopParams
+from twoarm_mj.model.config import Backend
 
 
 def configs(nsim: int, steps: int):
@@ -37,17 +39,37 @@ def configs(nsim: int, steps: int):
                                f"leader.kd={2 * w}", f"follower.kd={2 * w}"]) for w in omegas]
 
 
-def bare(run: BatchedRun, steps: int, threads: int, stage) -> float:
-    """Seconds per simulation-step of Batch.step alone on the run's models and initial state."""
-    b = mjbatch.Batch(run.model, nsim=len(run.models), nthread=threads, persistent=True)
-    b.set_models(run.models)
+def bare_batch(points: list[LoopParams], steps: int, threads: int, one_call: bool) -> float:
+    """Seconds per simulation-step of Batch.step alone on the points' models and initial states."""
+    b = mjbatch.Batch(points[0].model, nsim=len(points), nthread=threads)
+    b.set_models([p.model for p in points])
     qpos = b.bind("qpos")
-    qpos[:, run.index.qpos_b], qpos[:, run.index.qpos_a] = run.q_b0, run.q_a0
-    b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
+    ix = points[0].index
+    qpos[:, ix.qpos_b] = [p.q_start for p in points]
+    qpos[:, ix.qpos_a] = [p.q_init_a for p in points]
     t0 = time.perf_counter()
-    for _ in range(steps):
-        b.step(stage=stage)
+    if one_call:
+        b.step(nstep=steps)
+    else:
+        for _ in range(steps):
+            b.step()
     return (time.perf_counter() - t0) / (steps * b.nsim)
+
+
+def bare_single(p: LoopParams, steps: int) -> float:
+    d = p.initial_data()
+    t0 = time.perf_counter()
+    mujoco.mj_step(p.model, d, steps)
+    return (time.perf_counter() - t0) / steps
+
+
+def sweep_batch(points: list[LoopParams], steps: int, threads: int) -> float:
+    bands = [(force_band(p.cfg), POSITION_BAND) for p in points]
+    t0 = time.perf_counter()
+    out = run_batch(points, nthread=threads, bands=bands)
+    wall = time.perf_counter() - t0
+    assert all(r.done == steps and r.code == 0 for r in out)
+    return wall / (steps * len(points))
 
 
 def main() -> None:
@@ -58,31 +80,37 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     cfgs = configs(args.nsim, args.steps)
-    b_times, v_times, r_times = [], [], []
+    points = [LoopParams(c) for c in cfgs]
+    t = {k: [] for k in ("one_call", "per_step", "sweep", "mj_step", "single", "reference")}
     for _ in range(args.repeat):
-        run = BatchedRun(cfgs, nthread=args.threads)
-        b_times.append(bare(run, args.steps, args.threads, mujoco.mjtStage.mjSTAGE_NONE))
-        v_times.append(bare(run, args.steps, args.threads, mujoco.mjtStage.mjSTAGE_VEL))
-        t0 = time.perf_counter()
-        out = run.run()
-        r_times.append((time.perf_counter() - t0) / (args.steps * args.nsim))
-        assert all(s.steps == args.steps for s in out)
-    single = {"native": [], "python": []}
-    for cfg in cfgs[:: max(1, args.nsim // 8)][:8]:
-        for backend, times in single.items():
+        t["one_call"].append(bare_batch(points, args.steps, args.threads, True))
+        t["per_step"].append(bare_batch(points, args.steps, args.threads, False))
+        t["sweep"].append(sweep_batch(points, args.steps, args.threads))
+        t["mj_step"].append(bare_single(points[0], 20 * args.steps))
+    for cfg in cfgs[:: max(1, args.nsim // 4)][:4]:
+        for key, backend in (("single", "native"), ("reference", "python")):
             sim = Simulation(cfg.model_copy(update={"sim": cfg.sim.model_copy(update={"backend": Backend(backend)})}))
             t0 = time.perf_counter()
-            sim.run()
-            times.append((time.perf_counter() - t0) / args.steps)
-    b, v, r = min(b_times), min(v_times), min(r_times)
-    s, p = float(np.median(single["native"])), float(np.median(single["python"]))
-    print(f"{args.nsim} simulations, {args.steps} steps, {args.threads} threads, RK4 0.5 ms")
-    print(f"bare Batch.step        {b * 1e6:8.3f} us per simulation-step")
-    print(f"  with stage=VEL       {v * 1e6:8.3f} us per simulation-step   (the stages the controller reads)")
-    print(f"batched sweep          {r * 1e6:8.3f} us per simulation-step   ratio batched/bare {r / b:6.2f}")
-    print(f"single-run path        {s * 1e6:8.3f} us per simulation-step   ratio single/batched {s / r:6.1f}")
-    print(f"  Python reference     {p * 1e6:8.3f} us per simulation-step   ratio single/batched {p / r:6.1f}")
-    print(f"sweep throughput       {1 / (r * 6000):8.1f} points/s for 3-s runs (6000 steps)")
+            assert sim.run().backend == backend
+            t[key].append((time.perf_counter() - t0) / args.steps)
+    best = {k: min(v) for k, v in t.items()}
+    base = best["one_call"]
+
+    def line(label: str, key: str, note: str = "") -> None:
+        print(f"{label:34s} {best[key] * 1e6:8.3f} us   ({min(t[key]) * 1e6:.3f}-{max(t[key]) * 1e6:.3f})  {note}")
+
+    print(f"{args.nsim} simulations, {args.steps} steps, {args.threads} threads, RK4 0.5 ms; per simulation-step, "
+          f"best of {args.repeat} (min-max)")
+    line("bare Batch.step(nstep=N), 1 call", "one_call", "baseline")
+    line("bare Batch.step() x N", "per_step", f"{best['per_step'] / base:.2f} x baseline")
+    line("sweep batch (compiled)", "sweep", f"{best['sweep'] / base:.2f} x baseline")
+    line("bare mj_step, one simulation", "mj_step")
+    print(f"{'per-core efficiency':34s} {best['sweep'] * args.threads / best['mj_step']:8.2f}     "
+          f"(sweep x threads / bare mj_step; 1.0 = only physics)")
+    line("single run, compiled", "single", f"{best['single'] / best['sweep']:.1f} x the sweep's")
+    line("single run, reference loop", "reference", f"{best['reference'] / best['sweep']:.1f} x the sweep's, "
+         f"{best['reference'] / best['mj_step']:.1f} x bare mj_step")
+    print(f"{'sweep throughput':34s} {1 / (best['sweep'] * 6000):8.1f} points/s for 3-s runs (6000 steps)")
 
 
 if __name__ == "__main__":

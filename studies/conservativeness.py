@@ -15,9 +15,9 @@ from __future__ import annotations
 import argparse
 import itertools
 
-from twoarm_mj.analysis import evaluate
-from twoarm_mj.config import load_config
-from twoarm_mj.runner import simulate
+from twoarm_mj.analysis.evaluate import evaluate
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.loop import simulate
 
 HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, inertia: 2}, "
          "{length: 0.5, mass: 10, inertia: 1}]", "scene.object.mass=5", "scene.object.inertia=0.4"]

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from twoarm_mj.config import load_config
-from twoarm_mj.runner import RunResult, simulate
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.loop import RunResult, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))

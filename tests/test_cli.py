@@ -11,8 +11,8 @@ import yaml
 from typer.testing import CliRunner
 
 from twoarm_mj import cli
-from twoarm_mj.config import load_config
-from twoarm_mj.trace import COLUMNS, Trace
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.loop.trace import COLUMNS, Trace
 
 runner = CliRunner()
 SHORT = ["--set", "sim.duration=0.3"]
@@ -87,7 +87,7 @@ def test_a_diverged_run_still_exits_zero_and_says_so(tmp_path, root):
 
 BAD = [
     (["--set", "sim.timstep=0.001"], "sim.timstep: unknown key (did you mean 'timestep'?)"),
-    (["--set", "follower.law=fast"], "follower.law: got 'fast'; must be 'paper' or 'decoupled'"),
+    (["--set", "follower.law=fast"], "follower.law: got 'fast'; must be one of paper, decoupled, or package.module:Name"),
     (["--set", "follower.kp=[1,2]"], "follower.kp: got [1, 2]; expected 3 values, got 2"),
     (["--set", "scene.object.mass=-1"], "scene.object.mass: got -1; must be greater than 0"),
     (["--set", "scene.links.1.inertia=0"], "scene.links.1.inertia: got 0; must be greater than 0"),
@@ -130,7 +130,7 @@ def test_an_internal_error_exits_1_without_a_traceback(tmp_path, root, monkeypat
     def boom(*args, **kwargs):
         raise RuntimeError("simulated failure")
 
-    monkeypatch.setattr("twoarm_mj.runner.Simulation.run", boom)
+    monkeypatch.setattr("twoarm_mj.loop.Simulation.run", boom)
     res = invoke("run", root / "configs/fig3_critical.yaml", "--out", tmp_path / "x")
     assert res.exit_code == 1
     assert "internal error: RuntimeError: simulated failure" in res.stderr

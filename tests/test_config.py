@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from twoarm_mj.config import Config, apply_overrides, config_reference, load_config
+from twoarm_mj.model.config import Config
+from twoarm_mj.model.loading import apply_overrides, config_reference, load_config
 from twoarm_mj.errors import ConfigError
 
 
@@ -22,7 +23,7 @@ def test_overrides_reach_nested_keys_and_list_items_and_broadcast_scalars():
                              "task.initial_force=[10, 0, 1]"])
     assert cfg.scene.links[2].mass == 1.5 and cfg.scene.links[1].mass == 2.0
     assert cfg.leader.kp == (400.0, 400.0, 400.0)
-    assert cfg.follower.law.value == "decoupled" and cfg.task.initial_force == (10.0, 0.0, 1.0)
+    assert cfg.follower.law == "decoupled" and cfg.task.initial_force == (10.0, 0.0, 1.0)
 
 
 def test_override_of_a_list_index_out_of_range_is_reported():

@@ -15,10 +15,10 @@ from typer.testing import CliRunner
 
 from conftest import run_config
 from twoarm_mj import cli
-from twoarm_mj.figures import COMPARE_SIZE, DIVERGED_COLOUR, DPI, PAPER_FIGURES, SIZE, run_figure, save
-from twoarm_mj.analysis import evaluate
-from twoarm_mj.metrics import summarize
-from twoarm_mj.recording import write_recording
+from twoarm_mj.io.figures import COMPARE_SIZE, DIVERGED_COLOUR, DPI, PAPER_FIGURES, SIZE, run_figure, save
+from twoarm_mj.analysis.evaluate import evaluate
+from twoarm_mj.analysis.metrics import summarize
+from twoarm_mj.io.recording import write_recording
 
 runner = CliRunner()
 
@@ -35,7 +35,7 @@ def _red_pixels(img) -> int:
 def test_figures_writes_the_four_paper_figures_and_compare(tmp_path, root, monkeypatch):
     # reuse the session's runs: the figures command would otherwise simulate them again
     runs = tmp_path / "runs"
-    from twoarm_mj.rundir import write_run
+    from twoarm_mj.io.rundir import write_run
 
     for stem, _ in PAPER_FIGURES.values():
         write_run(run_config(stem), runs / stem)

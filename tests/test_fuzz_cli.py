@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from conftest import CONFIGS
 from twoarm_mj import cli
-from twoarm_mj.config import config_reference
+from twoarm_mj.model.loading import config_reference
 
 runner = CliRunner()
 KEYS = [key.replace(".<i>.", ".1.") for key, _, _ in config_reference()]

@@ -1,4 +1,4 @@
-"""The control laws (Eqs. 8-17): batch axis, and the closed loops they promise in MuJoCo."""
+"""The built-in control laws (Eqs. 8-17), the terms they read, and the closed loops they promise."""
 
 from __future__ import annotations
 
@@ -8,66 +8,70 @@ import mujoco
 import numpy as np
 import pytest
 
-from twoarm_mj.config import Law, load_config
-from twoarm_mj.follower import feedforward, follower_torque
-from twoarm_mj.leader import leader_acceleration, leader_torque, reaction_acceleration
-from twoarm_mj.scene import SceneIndex, build_model
-from twoarm_mj.runner import simulate
-from twoarm_mj.trajectory import cubic
-from twoarm_mj.dynamics import Terms
-from twoarm_mj.kinematics import initial_state, leader_ik
+from twoarm_mj.laws import Step
+from twoarm_mj.laws.computed_torque import ComputedTorque
+from twoarm_mj.laws.direct_force import DirectForce
+from twoarm_mj.loop import simulate
+from twoarm_mj.loop.terms import Terms
+from twoarm_mj.model.kinematics import initial_state, leader_ik
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.model.scene import SceneIndex, build_model
+from twoarm_mj.model.trajectory import cubic
 
 
-def _spd(rng, n):
-    A = rng.normal(size=(n, 3, 3))
-    return A @ A.transpose(0, 2, 1) + 3 * np.eye(3)
+def _random_step(rng) -> Step:
+    def spd():
+        A = rng.normal(size=(3, 3))
+        return A @ A.T + 3 * np.eye(3)
+
+    s = Step(lambda y: np.linalg.solve(s.H_b, y), lambda y: np.linalg.solve(s.H_a, y))
+    s.H_a, s.H_b = spd(), spd()
+    s.J_a, s.J_a_dot, s.J_g, s.J_g_dot = (rng.normal(size=(3, 3)) + 2 * np.eye(3) for _ in range(4))
+    s.C_a, s.C_b, s.qd_a, s.qd_b, s.F, s.F_dot, s.E, s.E_dot, s.qdd_des = (rng.normal(size=3) for _ in range(9))
+    s.kpp = rng.uniform(10, 200, 3)
+    return s
 
 
-@pytest.mark.parametrize("law", list(Law))
-def test_laws_accept_a_leading_batch_axis(law):
+@pytest.mark.parametrize("law", ["paper", "decoupled"])
+def test_the_built_in_laws_are_eqs_8_and_16(law):
     rng = np.random.default_rng(3)
-    n = 7
-    H_a, H_b = _spd(rng, n), _spd(rng, n)
-    J_a, Jd_a, J_g, Jd_g = (rng.normal(size=(n, 3, 3)) + 2 * np.eye(3) for _ in range(4))
-    C_a, C_b, qd_a, qd_b, F, Fd, e, ed, qdd = (rng.normal(size=(n, 3)) for _ in range(9))
-    kp, kd, kpp = rng.uniform(1, 900, (n, 3)), rng.uniform(1, 60, (n, 3)), rng.uniform(10, 200, (n, 3))
-    u = leader_acceleration(e, ed, qdd, kp, kd)
-    tau_b = leader_torque(H_b, C_b, u)
-    a_ff = feedforward(law, reaction_acceleration(H_b, J_g, F), J_g, Jd_g, u, qd_b)
-    tau_a = follower_torque(H_a, C_a, J_a, Jd_a, qd_a, F, Fd, a_ff, kpp, kp, kd)
-    for i in range(n):
-        u_i = leader_acceleration(e[i], ed[i], qdd[i], kp[i], kd[i])
-        np.testing.assert_allclose(tau_b[i], H_b[i] @ u_i + C_b[i], rtol=1e-12)
-        react = np.linalg.solve(H_b[i], J_g[i].T @ F[i])
-        aff_i = J_g[i] @ react if law is Law.PAPER else J_g[i] @ (u_i + react) + Jd_g[i] @ qd_b[i]
-        x_acc = (-kd[i] * Fd[i] - kp[i] * F[i]) / kpp[i] + aff_i - Jd_a[i] @ qd_a[i]
-        ref = H_a[i] @ np.linalg.solve(J_a[i], x_acc) + J_a[i].T @ F[i] + C_a[i]
-        np.testing.assert_allclose(tau_a[i], ref, rtol=1e-10, atol=1e-9)
+    for _ in range(20):
+        s = _random_step(rng)
+        kpb, kdb, kpf, kdf = (rng.uniform(1, 900, 3) for _ in range(4))
+        u_b = s.qdd_des - kdb * s.E_dot - kpb * s.E
+        s.tau_leader = ComputedTorque(kpb, kdb).torque(s)
+        np.testing.assert_allclose(s.tau_leader, s.H_b @ u_b + s.C_b, rtol=1e-12)
+        react = np.linalg.solve(s.H_b, s.J_g.T @ s.F)
+        a_ff = s.J_g @ react if law == "paper" else s.J_g @ (u_b + react) + s.J_g_dot @ s.qd_b
+        x_acc = (-kdf * s.F_dot - kpf * s.F) / s.kpp + a_ff - s.J_a_dot @ s.qd_a
+        ref = s.H_a @ np.linalg.solve(s.J_a, x_acc) + s.J_a.T @ s.F + s.C_a
+        np.testing.assert_allclose(DirectForce(kpf, kdf, law).torque(s), ref, rtol=1e-9, atol=1e-9)
 
 
-def test_terms_match_mujoco_and_the_batch_reaction():
-    """Terms reads H, J, F from mjData; its mj_solveM reaction equals the batch formula."""
+def test_terms_match_mujoco_and_their_solves_the_mass_matrix():
+    """Terms reads H, J, F from mjData; its mj_solveM solves equal H^-1 y of each arm's block."""
     cfg = load_config()
     model = build_model(cfg)
     data = mujoco.MjData(model)
     ix = SceneIndex.of(model)
     rng = np.random.default_rng(4)
-    terms = Terms(model, data, ix, cfg)
+    k = np.array(cfg.scene.gripper_stiffness)
+    terms = Terms(model, data, ix, k, float(model.tendon_lengthspring[ix.tendon_phi][0]), 0.0)
     for _ in range(5):
         data.qpos[:] = rng.uniform(-3, 3, model.nq)
         data.qvel[:] = rng.uniform(-2, 2, model.nv)
         mujoco.mj_fwdPosition(model, data)
         mujoco.mj_fwdVelocity(model, data)
         terms.update()
-        np.testing.assert_allclose(terms.reaction(terms.F), reaction_acceleration(terms.H_b, terms.J_g, terms.F),
-                                   rtol=1e-10, atol=1e-12)
+        y = rng.normal(size=3)
+        np.testing.assert_allclose(terms.solve_leader(y), np.linalg.solve(terms.H_b, y), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(terms.solve_follower(y), np.linalg.solve(terms.H_a, y), rtol=1e-10, atol=1e-12)
         # F' from the Jacobians equals the spring tendons' own velocities
-        k = np.array(cfg.scene.gripper_stiffness)
         d_xy = data.site_xpos[ix.site_ee_a][:2] - data.site_xpos[ix.site_grasp][:2]
         np.testing.assert_allclose(terms.F[:2] @ d_xy / np.linalg.norm(d_xy) / k[0],
                                    data.ten_length[ix.tendon_xy], rtol=1e-12)
-        np.testing.assert_allclose(terms.Fd[2], k[2] * data.ten_velocity[ix.tendon_phi], rtol=1e-12)
-        np.testing.assert_allclose(terms.F[:2] @ terms.Fd[:2] / (k[0] ** 2 * data.ten_length[ix.tendon_xy]),
+        np.testing.assert_allclose(terms.F_dot[2], k[2] * data.ten_velocity[ix.tendon_phi], rtol=1e-12)
+        np.testing.assert_allclose(terms.F[:2] @ terms.F_dot[:2] / (k[0] ** 2 * data.ten_length[ix.tendon_xy]),
                                    data.ten_velocity[ix.tendon_xy], rtol=1e-10)
 
 
@@ -108,7 +112,7 @@ def test_decoupled_error_is_the_first_order_zero_order_hold():
 
 
 def test_paper_law_closes_the_loop_of_eq17_along_the_trace():
-    """F'' + K_df F' + K_pf F = -K_pp (J_g u_b + J_g' q_b') (notes/control-laws.md)."""
+    """F'' + K_df F' + K_pf F = -K_pp (J_g u_b + J_g' q_b') (docs/control-laws.md)."""
     cfg = load_config(None, ["follower.law=paper", "sim.duration=1.2"])
     trace = simulate(cfg).trace
     model = build_model(cfg)
@@ -142,7 +146,7 @@ def test_paper_law_closes_the_loop_of_eq17_along_the_trace():
 
 
 def test_the_closed_form_3x3_solve_and_determinant_match_lapack_and_refuse_singular_matrices():
-    from twoarm_mj.follower import det3, solve3
+    from twoarm_mj.laws.linalg import det3, solve3
 
     rng = np.random.default_rng(6)
     for _ in range(200):

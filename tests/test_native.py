@@ -1,21 +1,22 @@
-"""The compiled loop (twoarm_mj/native/loop.c) against the Python reference loop it mirrors."""
+"""The compiled loop (twoarm_mj/loop/native/loop.c) against the reference loop it follows."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from twoarm_mj import cli, native
-from twoarm_mj.batched import BatchedRun
-from twoarm_mj.config import load_config
+from twoarm_mj import cli
 from twoarm_mj.errors import UserFacingError
-from twoarm_mj.runner import Simulation
-from twoarm_mj.scene import build_model
+from twoarm_mj.loop import Simulation, simulation
+from twoarm_mj.loop.native import build, layout
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.model.scene import build_model
+from twoarm_mj.sweep.engines import run_chunk
 
 HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, inertia: 2}, "
          "{length: 0.5, mass: 10, inertia: 1}]", "scene.object.mass=5"]
@@ -58,7 +59,7 @@ def test_the_split_step_is_mj_step_bit_for_bit(integrator):
     rng = np.random.default_rng(0)
     for d in (ours, ref):
         d.qpos[:] = [0.3, -0.4, 0.2, -0.5, 0.6, 0.1]
-    lib = native.load()
+    lib = build.load()
     for _ in range(200):
         ours.ctrl[:] = ref.ctrl[:] = rng.normal(0, 20, model.nu)
         lib.tm_split_step(model._address, ours._address)
@@ -91,35 +92,55 @@ def test_the_native_loop_keeps_the_python_loops_saturation_counts():
     assert py.trace["sat_follower"].sum() > 0, "the limits are reached"
 
 
-def test_native_batches_give_the_python_batches_summaries_and_streams():
-    sets = [CASES[c] for c in ("fig3", "fig5 diverges", "controller model", "sensing", "torque limits")]
-    sets += [["follower.law=decoupled", *HEAVY, "sim.duration=0.6"], CASES["decoupled, disturbed"]]
+def test_a_compiled_chunk_gives_the_reference_loops_rows_and_traces():
+    sets = [CASES[c] for c in ("fig3", "fig5 diverges", "controller model", "sensing", "torque limits",
+                               "decoupled, disturbed", "Euler, held torques")]
+    sets += [["follower.law=decoupled", *HEAVY, "sim.duration=0.6"]]
     out = {}
     for backend in ("python", "native"):
         cfgs = [load_config(None, [*s, "sim.duration=0.6", f"sim.backend={backend}"]) for s in sets]
-        runs = [BatchedRun([c for c in cfgs if c.follower.law.value == law], trace_every=40)
-                for law in ("paper", "decoupled")]
-        out[backend] = [(r.run(), r.lambda_2.copy(), r.decimated) for r in runs]
+        out[backend] = run_chunk([c.model_dump(mode="json") for c in cfgs], trace_every=40)
+    (rows_p, tr_p), (rows_n, tr_n) = out["python"], out["native"]
     verdicts = set()
-    for (sp, lp, dp), (sn, ln, dn) in zip(out["python"], out["native"]):
-        for p, n in zip(sp, sn):
-            assert (p.backend, n.backend) == ("python", "native")
-            verdicts.add(n.verdict)
-            for field in dataclasses.fields(p):
-                a, b = getattr(p, field.name), getattr(n, field.name)
-                if field.name in ("wall_time", "backend"):
-                    continue
-                if isinstance(a, float) and isinstance(b, float):
-                    assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) or (math.isnan(a) and math.isnan(b)), \
-                        field.name
-                else:
-                    assert a == b, field.name
-        assert np.allclose(lp, ln, rtol=1e-9, equal_nan=True)
-        assert dp.keys() == dn.keys()
-        for key in dp:
-            assert np.allclose(dp[key], dn[key], rtol=1e-9, atol=1e-12), key
+    for p, n in zip(rows_p, rows_n):
+        assert (p["backend"], n["backend"]) == ("python", "native")
+        verdicts.add(n["verdict"])
+        for key, a in p.items():
+            b = n[key]
+            if key in ("wall_time", "backend"):
+                continue
+            if isinstance(a, float) and isinstance(b, float):
+                assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) or (math.isnan(a) and math.isnan(b)), key
+            else:
+                assert a == b, key
     assert {"converged", "diverged"} <= verdicts
-    assert np.isfinite(out["native"][1][1]).all(), "lambda_2 is streamed for the exact decoupled points"
+    assert rows_n[-1]["lambda_2"] is not None, "lambda_2 is streamed for the exact decoupled points"
+    assert tr_p.keys() == tr_n.keys()
+    for key in tr_p:
+        assert np.allclose(tr_p[key], tr_n[key], rtol=1e-9, atol=1e-12), key
+
+
+def test_run_h_is_generated_from_the_one_declaration():
+    assert (Path(layout.__file__).with_name("run.h")).read_text() == layout.header()
+
+
+@pytest.mark.parametrize("change", ["swap", "retype", "resize"])
+def test_a_library_whose_layout_differs_in_one_field_is_refused_naming_it(change):
+    lib = build.load()
+    fields = layout.fields()
+    i = next(j for j, f in enumerate(fields) if f[0] == "par.kpb")
+    if change == "swap":  # two neighbours exchanged: the same size, other offsets
+        (a, oa, sa, ka), (b, ob, sb, kb) = fields[i], fields[i + 1]
+        fields[i], fields[i + 1] = (b, oa, sb, kb), (a, ob, sa, ka)
+    elif change == "retype":  # int -> double where the sizes agree would pass a size check
+        name, off, size, _ = fields[i]
+        fields[i] = (name, off, size, 1)
+    else:
+        name, off, size, kind = fields[i]
+        fields[i] = (name, off, size + 8, kind)
+    with pytest.raises(build.NativeUnavailable, match=f"field {i}: .*par.kpb"):
+        build.check_layout(lib, fields)
+    build.check_layout(lib, layout.fields())  # the real declaration passes
 
 
 @pytest.fixture
@@ -127,8 +148,8 @@ def no_compiler(monkeypatch, tmp_path):
     """A machine without a C compiler and without a cached build."""
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     monkeypatch.setenv("TWOARM_MJ_CACHE", str(tmp_path / "cache"))
-    for name, value in (("_LIB", None), ("_ERROR", None), ("_WARNED", False)):
-        monkeypatch.setattr(native, name, value)
+    for module, name, value in ((build, "_LIB", None), (build, "_ERROR", None), (simulation, "_NOTICED", False)):
+        monkeypatch.setattr(module, name, value)
 
 
 def test_auto_falls_back_to_python_with_one_notice_and_native_says_why(no_compiler, capsys):
@@ -154,7 +175,7 @@ def test_an_unwritable_cache_is_reported_with_what_to_do(monkeypatch, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")  # a file where the cache folder should be
     monkeypatch.setenv("TWOARM_MJ_CACHE", str(blocker / "cache"))
-    for name, value in (("_LIB", None), ("_ERROR", None), ("_WARNED", False)):
-        monkeypatch.setattr(native, name, value)
+    for module, name, value in ((build, "_LIB", None), (build, "_ERROR", None), (simulation, "_NOTICED", False)):
+        monkeypatch.setattr(module, name, value)
     with pytest.raises(UserFacingError, match="TWOARM_MJ_CACHE"):
-        native.load()
+        build.load()

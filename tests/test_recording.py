@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from conftest import run_config
-from twoarm_mj.analysis import evaluate
-from twoarm_mj.metrics import summarize
-from twoarm_mj.recording import SERIES, write_recording
-from twoarm_mj.recording_scene import ARROW_SCALE, scene_rows
+from twoarm_mj.analysis.evaluate import evaluate
+from twoarm_mj.analysis.metrics import summarize
+from twoarm_mj.io.recording import SERIES, write_recording
+from twoarm_mj.io.recording_scene import ARROW_SCALE, scene_rows
 
 
 def read_entities(path):

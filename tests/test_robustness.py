@@ -14,11 +14,11 @@ import pytest
 from typer.testing import CliRunner
 
 from twoarm_mj import cli
-from twoarm_mj.config import load_config
-from twoarm_mj.metrics import summarize
-from twoarm_mj.runner import simulate
-from twoarm_mj.scene import SceneIndex, build_model
-from twoarm_mj.trace import Trace
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.analysis.metrics import summarize
+from twoarm_mj.loop import simulate
+from twoarm_mj.model.scene import SceneIndex, build_model
+from twoarm_mj.loop.trace import Trace
 
 runner = CliRunner()
 DECOUPLED = ["follower.law=decoupled", "sim.duration=2.0"]

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from conftest import CONFIGS, run_config
-from twoarm_mj.batched import BatchedRun
-from twoarm_mj.config import load_config
-from twoarm_mj.metrics import settling_time, summarize
-from twoarm_mj.runner import Simulation, _mujoco_reason, simulate
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.analysis.metrics import settling_time, summarize
+from twoarm_mj.loop import Simulation, simulate
+from twoarm_mj.loop.divergence import BAD_WARNINGS, mujoco_reason, warning_counts
+from twoarm_mj.sweep.engines import run_chunk
 
 EXPECTED = {
     "fig2_overdamped": "converged",
@@ -87,9 +88,8 @@ def test_a_blow_up_stops_the_run_where_it_happens():
 
 def test_mujoco_auto_reset_is_off_and_its_warning_stops_the_run():
     sim = Simulation(load_config())
-    d = sim.data
-    warn0 = {w: d.warning[w].number for w in mujoco.mjtWarning.__members__.values()
-             if w != mujoco.mjtWarning.mjNWARNING}
+    d = sim.params.initial_data()
+    warn0 = warning_counts(d)
     q_before = d.qpos.copy()
     d.qvel[0] = np.nan
     said: list[str] = []
@@ -101,7 +101,7 @@ def test_mujoco_auto_reset_is_off_and_its_warning_stops_the_run():
     assert said and "QVEL" in said[0]
     assert d.time > 0 and not np.array_equal(d.qpos, sim.model.qpos0), "no silent reset"
     assert not np.isfinite(d.qpos[0]) or d.qpos[0] != q_before[0]
-    reason = _mujoco_reason(d, warn0)
+    reason = mujoco_reason(warning_counts(d), warn0, [d.warning[w].lastinfo for w in BAD_WARNINGS])
     assert reason is not None and "MuJoCo warning: bad qvel" in reason
 
 
@@ -124,7 +124,7 @@ def test_a_bad_ctrl_that_mujoco_zeroes_stops_the_run_at_that_step(backend, tmp_p
     result = simulate(cfg)
     assert result.divergence.step == 200 and result.divergence.time == 0.1
     assert "MuJoCo warning: bad ctrl" in result.divergence.reason and "ACTUATOR 0" in result.divergence.reason
-    [batched] = BatchedRun([cfg]).run()
-    assert (batched.verdict, batched.steps, batched.diverged_at) == ("diverged", 201, 0.1)
-    assert batched.reason.startswith("MuJoCo warning: bad ctrl")
+    [batched], _ = run_chunk([cfg.model_dump(mode="json")])
+    assert (batched["verdict"], batched["steps"], batched["diverged_at"]) == ("diverged", 201, 0.1)
+    assert batched["reason"].startswith("MuJoCo warning: bad ctrl")
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -9,7 +9,7 @@ import yaml
 from typer.testing import CliRunner
 
 from twoarm_mj import cli
-from twoarm_mj.ownership import MARKER
+from twoarm_mj.io.ownership import MARKER
 
 runner = CliRunner()
 SHORT = ["--set", "sim.duration=0.02", "--no-recording"]

@@ -8,9 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from twoarm_mj.config import Config, load_config
-from twoarm_mj.kinematics import follower_end_pose, grasp_pose, leader_object_pose
-from twoarm_mj.scene import MJCF_PATH, SceneIndex, build_model, build_spec
+from twoarm_mj.model.config import Config
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.model.kinematics import follower_end_pose, grasp_pose, leader_object_pose
+from twoarm_mj.model.scene import MJCF_PATH, SceneIndex, build_model, build_spec
 
 G = 9.81
 LINKS = [(1.0, 2.0, 0.2), (1.0, 2.0, 0.2), (0.5, 1.0, 0.1)]  # Table 1: length, mass, inertia

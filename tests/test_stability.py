@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from conftest import run_config
-from twoarm_mj.analysis import evaluate
-from twoarm_mj.config import load_config
-from twoarm_mj.disturbance import Kind, disturbance_series, kind_of
-from twoarm_mj.error_system import ErrorSystem, reconstruct
-from twoarm_mj.lyapunov import assess, gain_constants
-from twoarm_mj.runner import simulate
+from twoarm_mj.analysis.evaluate import evaluate
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.model.disturbance import Kind, disturbance_series, kind_of
+from twoarm_mj.analysis.error_system import ErrorSystem, reconstruct
+from twoarm_mj.analysis.lyapunov import assess, gain_constants
+from twoarm_mj.loop import simulate
 
 HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, inertia: 2}, "
          "{length: 0.5, mass: 10, inertia: 1}]", "scene.object.mass=5", "scene.object.inertia=0.4",

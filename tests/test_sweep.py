@@ -14,36 +14,13 @@ import yaml
 from typer.testing import CliRunner
 
 from twoarm_mj import cli
-from twoarm_mj.batched import BatchedRun
-from twoarm_mj.batched_terms import _point_velocity, planar_jacobians
-from twoarm_mj.config import load_config
-from twoarm_mj.metrics import summarize
-from twoarm_mj.runner import simulate
-from twoarm_mj.scene import SceneIndex, build_model
-from twoarm_mj.sweep import SweepSpec, expand_points, point_configs
+from twoarm_mj.model.loading import load_config
+from twoarm_mj.analysis.metrics import summarize
+from twoarm_mj.loop import simulate
+from twoarm_mj.sweep.engines import run_chunk
+from twoarm_mj.sweep.spec import SweepSpec, expand_points, point_configs
 
 runner = CliRunner()
-
-
-def test_jacobians_from_cdof_equal_mj_jacsite_and_mj_jacdot():
-    model = build_model(load_config())
-    data = mujoco.MjData(model)
-    ix = SceneIndex.of(model)
-    rng = np.random.default_rng(5)
-    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    for _ in range(10):
-        data.qpos[:] = rng.uniform(-3, 3, model.nq)
-        data.qvel[:] = rng.uniform(-3, 3, model.nv)
-        mujoco.mj_forward(model, data)
-        for site, body, dofs in ((ix.site_grasp, ix.body_grasp, ix.dof_b), (ix.site_ee_a, ix.body_ee_a, ix.dof_a)):
-            p = data.site_xpos[site][None]
-            com = data.subtree_com[model.body_rootid[body]][None]
-            J, Jd = planar_jacobians(data.cdof[dofs][None], data.cdof_dot[dofs][None], p, com,
-                                     _point_velocity(data.cvel[body][None], p, com))
-            mujoco.mj_jacSite(model, data, jp, jr, site)
-            np.testing.assert_allclose(J[0], np.vstack([jp[:2], jr[2:]])[:, dofs], atol=1e-12)
-            mujoco.mj_jacDot(model, data, jp, jr, data.site_xpos[site], body)
-            np.testing.assert_allclose(Jd[0], np.vstack([jp[:2], jr[2:]])[:, dofs], atol=1e-12)
 
 
 HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, inertia: 2}, "
@@ -51,13 +28,12 @@ HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, 
 
 
 @pytest.mark.parametrize("backend", ["native", "python"])
-def test_a_batched_point_equals_its_single_run(backend):
-    """native: bit for bit. The batch runs loop.c's control step, the single run's own code, on
-    the same state (MuJoCo's batch is bit-identical to a loop over one MjData per simulation),
-    and the streamed metrics make the same comparisons and sums as the trace's.
-    python: to about 1e-12, not bit for bit: the batched Python loop takes Jacobians from cdof
-    and solves with LAPACK, which round differently from mj_jacSite and MuJoCo's factorisation.
-    Model error, sensor bias, noise and filter, and torque limits included."""
+def test_a_sweep_point_equals_its_single_run_bit_for_bit(backend):
+    """native: the batch runs loop.c's control step, the single run's own code, on the same
+    state (MuJoCo's batch is bit-identical to a loop over one MjData per simulation), and the
+    streamed metrics make the same comparisons and sums as the trace's. python: the point runs
+    through the reference loop, as its single run does. Model error, sensor bias, noise and
+    filter, torque limits, another integrator and timing included, in one chunk."""
     sets = [["follower.kd=12", "leader.kd=12"], [], ["follower.kp=100", "follower.kd=20"],  # fig4, fig3, diverging
             HEAVY, ["disturbance.follower=[{kind: noise, amplitude: 2, hold: 0.01}]",
                     "disturbance.leader=[{kind: decay, amplitude: [5, 2, 1], tau: 0.1, start: 0.2}]"],
@@ -65,22 +41,17 @@ def test_a_batched_point_equals_its_single_run(backend):
             ["controller_model={object: {mass: 0.4}, gripper_stiffness: [120, 120, 90]}"],
             ["sensing.force_noise=[0.5, 0.5, 0.05]", "sensing.force_bias=[0.3, -0.2, 0]", "sensing.seed=4"],
             ["sensing.force_noise=[0.5, 0.5, 0.05]", "sensing.filter_tau=0.005"],
-            ["actuation.follower_torque_limit=[100, 60, 12]", "actuation.leader_torque_limit=[100, 50, 12]"]]
-    cfgs = [load_config(None, [*s, "sim.duration=0.8", f"sim.backend={backend}"]) for s in sets]
-    batched = BatchedRun(cfgs).run()
-    for cfg, b in zip(cfgs, batched):
+            ["actuation.follower_torque_limit=[100, 60, 12]", "actuation.leader_torque_limit=[100, 50, 12]"],
+            ["sim.integrator=Euler", "sim.control_period=0.001", "follower.law=decoupled", "sim.duration=0.5"]]
+    cfgs = [load_config(None, ["sim.duration=0.8", *s, f"sim.backend={backend}"]) for s in sets]
+    rows, _ = run_chunk([c.model_dump(mode="json") for c in cfgs])
+    for cfg, b in zip(cfgs, rows):
         s = summarize(simulate(cfg))
-        assert b.backend == s.backend == backend
-        assert (b.verdict, b.steps, b.reason, b.settling_time_force, b.settling_time_position) == \
-            (s.verdict, s.steps, s.reason, s.settling_time_force, s.settling_time_position)
-        assert (b.saturated_steps, b.model_mismatch) == (s.saturated_steps, s.model_mismatch)
-        for name in ("max_force_norm", "final_force_norm", "max_tracking_error", "final_tracking_error",
-                     "max_joint_error"):
-            if backend == "native":
-                assert getattr(b, name) == getattr(s, name), name
-            else:
-                assert math.isclose(getattr(b, name), getattr(s, name), rel_tol=1e-9, abs_tol=1e-12), name
-    assert len({b.verdict for b in batched}) >= 2, "the points cover more than one regime"
+        assert b["backend"] == s.backend == backend
+        for name, value in s.to_dict().items():
+            if name not in ("wall_time", "stability", "model_mismatch"):
+                assert b[name] == value, name
+    assert len({b["verdict"] for b in rows}) >= 2, "the points cover more than one regime"
 
 
 def test_grid_points_are_the_product_of_the_axes_in_order_and_reach_the_configs(tmp_path, root):
@@ -183,12 +154,12 @@ def test_bad_sweep_files_exit_2_with_the_problem(tmp_path, root, content, messag
 
 
 def test_streamed_lambda_2_equals_the_single_run_analysis():
-    from twoarm_mj.analysis import evaluate
+    from twoarm_mj.analysis.evaluate import evaluate
 
     sets = [["follower.law=decoupled", *HEAVY], ["follower.law=decoupled", *HEAVY,
                                                  "disturbance.leader=[{kind: sine, amplitude: [5, 2, 1], frequency: 2}]"]]
     cfgs = [load_config(None, [*s, "sim.duration=0.8"]) for s in sets]
-    batch = BatchedRun(cfgs)
-    batch.run()
-    for cfg, lam2 in zip(cfgs, batch.lambda_2):
-        assert math.isclose(lam2, evaluate(simulate(cfg)).stability.lambda_2, rel_tol=1e-9)
+    rows, _ = run_chunk([c.model_dump(mode="json") for c in cfgs])
+    for cfg, row in zip(cfgs, rows):
+        assert row["backend"] == "native"
+        assert math.isclose(row["lambda_2"], evaluate(simulate(cfg)).stability.lambda_2, rel_tol=1e-9)

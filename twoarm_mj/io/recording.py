@@ -1,0 +1,173 @@
+"""The rerun recording of a run (``recording.rrd``): scalars, the 3-D scene, a default layout.
+
+Every series goes through ``send_columns`` in one block per entity (never per-step ``log``),
+on two timelines: ``sim_time`` (integer nanoseconds, as ``timedelta64[ns]``: rerun truncates
+float seconds) and ``step``. The file is written under a temporary name and renamed only after
+the stream is flushed and disconnected, which writes the footer, so a killed run never leaves
+a truncated ``recording.rrd``.
+
+Entities (every step): ``force/F`` (F_x, F_y, F_phi) and ``force/dF``; ``error/E`` and
+``error/dE`` (joints 1-3); ``leader/pose`` and ``leader/pose_des`` (x, y, phi); ``torque/leader``
+and ``torque/follower``; ``stability/V`` and ``stability/z`` (||z|| and the ultimate bound of
+Theorem 2 where it applies). Events: ``force/verdict`` marks |F| at the end of the run (or where it
+diverged) and ``events`` holds the verdict and reason as text. The 3-D scene is under
+``scene/`` (:mod:`twoarm_mj.io.recording_scene`). The default blueprint opens like the paper's
+figures: force regulation on top, the leader's task-space motion below, the 3-D view beside.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from twoarm_mj.analysis.evaluate import Evaluation
+from twoarm_mj.model.config import Config
+from twoarm_mj.analysis.metrics import Summary
+from twoarm_mj.io.recording_scene import log_scene
+from twoarm_mj.loop.result import RunResult
+
+__all__ = ["write_recording", "SERIES", "blueprint", "sim_time_ns"]
+
+_XYP = [[31, 119, 180], [44, 160, 44], [140, 140, 140]]  # x, y, phi: the PNG figures' colours
+_POSE = [[31, 119, 180], [255, 127, 14], [140, 140, 140]]
+_POSE_DES = [[140, 190, 230], [255, 200, 150], [200, 200, 200]]
+_JOINTS = [[214, 39, 40], [148, 103, 189], [23, 190, 207]]
+SERIES = {
+    # entity: (trace group, series names, series colours)
+    "force/F": ("force", ["F_x [N]", "F_y [N]", "F_phi [N m]"], _XYP),
+    "force/dF": ("force_dot", ["dF_x [N/s]", "dF_y [N/s]", "dF_phi [N m/s]"], _XYP),
+    "error/E": ("error", ["E_1 [rad]", "E_2 [rad]", "E_3 [rad]"], _JOINTS),
+    "error/dE": ("error_dot", ["dE_1 [rad/s]", "dE_2 [rad/s]", "dE_3 [rad/s]"], _JOINTS),
+    "leader/pose": ("leader_pose", ["x [m]", "y [m]", "phi [rad]"], _POSE),
+    "leader/pose_des": ("leader_pose_des", ["x_des [m]", "y_des [m]", "phi_des [rad]"], _POSE_DES),
+    "torque/leader": ("tau_leader", ["tau_b1 [N m]", "tau_b2 [N m]", "tau_b3 [N m]"], _JOINTS),
+    "torque/follower": ("tau_follower", ["tau_a1 [N m]", "tau_a2 [N m]", "tau_a3 [N m]"], _JOINTS),
+    "force/F_measured": ("force_meas", ["F_x read [N]", "F_y read [N]", "F_phi read [N m]"], _POSE_DES),
+    "torque/saturated_leader": ("sat_leader", ["leader joints clipped"], [[214, 39, 40]]),
+    "torque/saturated_follower": ("sat_follower", ["follower joints clipped"], [[148, 103, 189]]),
+}
+_ONLY_IF_USED = {  # series that repeat others or stay zero unless sensing / actuation is configured
+    "force/F_measured": lambda tr: not np.array_equal(tr["force_meas"], tr["force"]),
+    "torque/saturated_leader": lambda tr: bool(tr["sat_leader"].any()),
+    "torque/saturated_follower": lambda tr: bool(tr["sat_follower"].any()),
+}
+_VERDICT_COLOUR = {"converged": [40, 170, 60], "bounded": [230, 160, 20], "diverged": [220, 30, 30],
+                   "interrupted": [180, 40, 180]}
+
+
+@functools.lru_cache(maxsize=None)
+def _series_style(entity: str) -> rr.SeriesLines:
+    """The static legend of an entity's series (built once per process: it never changes)."""
+    _, names, colours = SERIES[entity]
+    return rr.SeriesLines(names=names, colors=colours)
+
+
+def sim_time_ns(steps: int, timestep: float) -> np.ndarray:
+    """Exact integer-nanosecond times of steps 0..steps-1 (timestep rounded to 1 ns)."""
+    return np.arange(steps, dtype=np.int64) * int(round(timestep * 1e9))
+
+
+def blueprint(cfg: Config) -> rrb.Blueprint:
+    """Force regulation on top, the leader's task-space motion below, the 3-D scene beside.
+
+    The 3-D view looks straight at the arms' plane from in front, centred between the bases.
+    """
+    a, b = cfg.scene.leader_base, cfg.scene.follower_base
+    centre = [(a.x + b.x) / 2, (a.y + b.y) / 2 + 0.5, 0.0]
+    distance = 1.3 * max(abs(b.x - a.x), abs(b.y - a.y), 1.0)
+    eye = rrb.EyeControls3D(position=[centre[0], centre[1], distance], look_target=centre, eye_up=[0, 1, 0])
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(origin="/force", contents=["/force/F", "/force/F_measured", "/force/verdict"],
+                           name="Force regulation F [N, N m]"),
+        rrb.TimeSeriesView(origin="/leader", name="Leader (object centre) vs desired [m, rad]"),
+        rrb.Tabs(
+            rrb.TimeSeriesView(origin="/error", name="Joint error E, dE"),
+            rrb.TimeSeriesView(origin="/torque", name="Torques [N m]"),
+            rrb.TimeSeriesView(origin="/force", contents="/force/dF", name="dF/dt"),
+            rrb.TimeSeriesView(origin="/stability", name="Lyapunov V, ||z||"),
+        ),
+        row_shares=[2, 2, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(plots, rrb.Spatial3DView(origin="/scene", name="Scene", eye_controls=eye),
+                       column_shares=[3, 2]),
+        rrb.TimePanel(timeline="sim_time"),
+        collapse_panels=True,
+    )
+
+
+def write_recording(result: RunResult, evaluation: Evaluation, path: str | Path) -> None:
+    """Write ``result`` and its evaluation to ``path`` (.rrd) atomically."""
+    summary = evaluation.summary
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    cfg, tr = result.config, result.trace
+    # the same config gives the same recording id, so rerun groups reruns of one config
+    rec_id = hashlib.sha256(json.dumps(cfg.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()[:32]
+    rec = rr.RecordingStream("twoarm_mj", recording_id=rec_id, send_properties=False)
+    rec.set_log_time_enabled(False)  # only the simulation's timelines, sim_time and step
+    try:
+        rec.save(str(tmp), default_blueprint=blueprint(cfg))
+        times = sim_time_ns(len(tr), cfg.sim.period)
+
+        def indexes_for(rows) -> list[rr.TimeColumn]:
+            return [rr.TimeColumn("sim_time", duration=times[rows].astype("timedelta64[ns]")),
+                    rr.TimeColumn("step", sequence=np.asarray(rows, dtype=np.int64))]
+
+        everything = indexes_for(np.arange(len(tr)))
+        for entity, (group, _, _) in SERIES.items():
+            if entity in _ONLY_IF_USED and not _ONLY_IF_USED[entity](tr):
+                continue
+            rec.log(entity, _series_style(entity), static=True)
+            rec.send_columns(entity, indexes=everything,
+                             columns=rr.Scalars.columns(scalars=np.ascontiguousarray(tr[group])))
+        _log_verdict(rec, summary, tr, times)
+        _log_stability(rec, evaluation, everything)
+        log_scene(rec, result, indexes_for)
+        rec.flush()
+    finally:
+        rec.disconnect()
+    os.replace(tmp, path)
+
+
+@functools.lru_cache(maxsize=None)
+def _stability_styles(with_bound: bool) -> tuple[rr.SeriesLines, rr.SeriesLines]:
+    v = rr.SeriesLines(names=["V (Eq. 21)"], colors=[[120, 60, 170]])
+    names, colours = ["||z||"], [[30, 30, 30]]
+    if with_bound:
+        names.append("ultimate bound (Theorem 2)")
+        colours.append([220, 30, 30])
+    return v, rr.SeriesLines(names=names, colors=colours)
+
+
+def _log_stability(rec: rr.RecordingStream, evaluation: Evaluation, indexes) -> None:
+    """V(t), ||z(t)|| and, where Theorem 2 gives one, the ultimate bound on ||z||."""
+    bound = None if evaluation.stability is None else evaluation.stability.ultimate_bound
+    v_style, z_style = _stability_styles(bound is not None)
+    rec.log("stability/V", v_style, static=True)
+    rec.send_columns("stability/V", indexes=indexes, columns=rr.Scalars.columns(scalars=evaluation.V))
+    z = evaluation.z_norm if bound is None else np.column_stack([evaluation.z_norm, np.full(len(evaluation.z_norm), bound)])
+    rec.log("stability/z", z_style, static=True)
+    rec.send_columns("stability/z", indexes=indexes, columns=rr.Scalars.columns(scalars=z))
+
+
+def _log_verdict(rec: rr.RecordingStream, summary: Summary, tr, times: np.ndarray) -> None:
+    """The verdict as a marker on the force plot and a text event, at the end or the divergence."""
+    last = len(tr) - 1
+    rec.set_time("sim_time", duration=np.timedelta64(int(times[last]), "ns"))
+    rec.set_time("step", sequence=last)
+    colour = _VERDICT_COLOUR[summary.verdict]
+    rec.log("force/verdict", rr.SeriesPoints(names=[summary.verdict], colors=[colour], markers=["cross"],
+                                             marker_sizes=[12.0]), static=True)
+    value = float(np.linalg.norm(tr["force"][last]))
+    rec.log("force/verdict", rr.Scalars([value if np.isfinite(value) else 0.0]))
+    level = rr.TextLogLevel.ERROR if summary.verdict == "diverged" else rr.TextLogLevel.INFO
+    rec.log("events", rr.TextLog(f"{summary.verdict}: {summary.reason}", level=level))
+    rec.reset_time()

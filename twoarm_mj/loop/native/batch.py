@@ -1,0 +1,149 @@
+"""Many runs on the compiled loop: one ``mjBatch`` of MuJoCo's C API, one loop.c run per point.
+
+The batch (``mjb_makeBatch`` with ``mjb_setModels``: each point on its own compiled model) runs
+loop.c's ``run_chunk`` on every simulation through ``mjb_apply``, on MuJoCo's thread pool: the
+state row is loaded into a thread's mjData, the point's control steps run to the end of the
+window (or to its divergence) with its aggregates updated in place, and the row is saved. The
+windows are each point's :meth:`~twoarm_mj.loop.params.LoopParams.windows`, so a point sees
+exactly the inputs of its single run, and its results equal the single run's bit for bit
+(MuJoCo's batch is bit-identical to one mjData per simulation). Memory is O(points x window).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from twoarm_mj.loop.divergence import BAD_WARNINGS
+from twoarm_mj.loop.native import layout
+from twoarm_mj.loop.native.build import fill, load, ptr
+from twoarm_mj.loop.native.single import set_window
+from twoarm_mj.loop.params import LoopParams
+
+__all__ = ["NativeResults", "run_batch"]
+
+
+@dataclass(frozen=True)
+class NativeResults:
+    """One point's streamed results (the metrics of :mod:`twoarm_mj.analysis.metrics`).
+
+    Attributes:
+        done: rows run.  code, value: divergence code (0: none) and its value.
+        warning: MuJoCo's warning that stopped it, as text, or None.
+        max_f, final_f: peak and last |F| [N].  last_f, last_p: last row outside the force and
+            position bands (-1: none).  max_track, final_track: object-centre tracking error [m].
+        max_joint: peak |E| [rad].  saturated: steps with a torque clipped.
+        lambda_2: the along-run ratio of Eq. 19 (NaN: not streamed).
+        kept: (rows, 8) decimated rows (step, F, E, tracking error), or None.
+    """
+
+    done: int
+    code: int
+    value: float
+    warning: str | None
+    max_f: float
+    final_f: float
+    last_f: int
+    last_p: int
+    max_track: float
+    final_track: float
+    max_joint: float
+    saturated: int
+    lambda_2: float
+    kept: np.ndarray | None
+
+
+class _BatchConfig(ctypes.Structure):
+    _fields_ = [("nthread", ctypes.c_int), ("persistent", ctypes.c_ubyte)]
+
+
+def _make_batch(lib, models: list, nthread: int):
+    lib.mjb_makeBatch.restype = ctypes.c_void_p
+    lib.mjb_makeBatch.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(_BatchConfig), ctypes.c_char_p,
+                                  ctypes.c_int]
+    lib.mjb_setModels.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p)]
+    lib.mjb_deleteBatch.argtypes = [ctypes.c_void_p]
+    lib.mjb_status.restype = ctypes.POINTER(ctypes.c_int)
+    lib.mjb_status.argtypes = [ctypes.c_void_p]
+    lib.mjb_error.restype = ctypes.c_char_p
+    lib.mjb_error.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    error = ctypes.create_string_buffer(1000)
+    b = lib.mjb_makeBatch(models[0]._address, len(models), ctypes.byref(_BatchConfig(nthread, 0)), error,
+                          len(error))
+    if not b:
+        raise RuntimeError(f"mjb_makeBatch failed: {error.value.decode()}")
+    addresses = (ctypes.c_void_p * len(models))(*[m._address for m in models])
+    lib.mjb_setModels(b, addresses)
+    return b, addresses
+
+
+def _warning_text(r: layout.Run) -> str | None:
+    for i, what in enumerate(BAD_WARNINGS.values()):
+        if r.res.warned[i]:
+            return f"MuJoCo warning: {what} at dof {r.res.warn_info[i]}"
+    return None
+
+
+def run_batch(points: Sequence[LoopParams], *, nthread: int = 0, trace_every: int = 0,
+              bands: Sequence[tuple[float, float]], noise_floor: float = 0.0,
+              q0: Sequence[np.ndarray | None] | None = None,
+              progress: Callable[[int, int], None] | None = None) -> list[NativeResults]:
+    """Run every point (built-in laws, one MJCF) to its end or divergence.
+
+    Args:
+        nthread: the batch's threads (0: all CPUs).
+        trace_every: keep every n-th row of each point (0: none).
+        bands: each point's force band [N] and position band [m] (:mod:`twoarm_mj.analysis.metrics`).
+        noise_floor: rows whose ||X|| + ||Y|| is below this fraction of its peak are left out of
+            the streamed lambda_2 (:mod:`twoarm_mj.analysis.lyapunov`).
+        q0: each point's Q(t,0,0) (steps, 6) to stream lambda_2 against, or None.
+        progress: called with (windows done, windows in all).
+    """
+    lib = load()
+    n = len(points)
+    runs = (layout.Run * n)()
+    kept = []
+    cdatas = []
+    for i, p in enumerate(points):
+        cdata = None if p.controller_model is None else p.initial_data(p.controller_model)
+        cdatas.append(cdata)
+        r = fill(runs[i], p, cdata)
+        (r.par.force_band, r.par.position_band), r.par.noise_floor = bands[i], noise_floor
+        if q0 is not None and q0[i] is not None:
+            r.inp.q0 = ptr(q0[i])
+        kept.append(np.full((-(-p.steps // trace_every), 8), np.nan) if trace_every else None)
+        if trace_every:
+            r.par.trace_every, r.inp.kept = trace_every, ptr(kept[i])
+    disturbed = [bool(p.cfg.disturbance.leader or p.cfg.disturbance.follower) for p in points]
+    streams = [p.windows() for p in points]
+    b, models_ref = _make_batch(lib, [p.model for p in points], nthread)
+    total = max(p.steps for p in points)
+    mujoco.set_mju_user_warning(lambda text: None)  # counted per point instead; named in its reason
+    try:
+        k1 = 0
+        while any(r.st.alive for r in runs):
+            alive_windows = []  # the windows' arrays, alive until the C call returns
+            for i, stream in enumerate(streams):
+                win = next(stream, None) if runs[i].st.alive else None
+                if win is not None:
+                    alive_windows.append(set_window(runs[i], win, disturbed[i]))
+                    k1 = max(k1, win.k0 + len(win.times))
+            if lib.tm_batch_steps(b, runs, k1):
+                status = lib.mjb_status(b)
+                ids = np.array([i for i in range(n) if status[i]])
+                raise mjbatch.SimulationError(ids, lib.mjb_error(b, int(ids[0])).decode())
+            if progress is not None:
+                progress(k1, total)
+    finally:
+        mujoco.set_mju_user_warning(None)
+        lib.mjb_deleteBatch(b)
+    del models_ref, cdatas
+    return [NativeResults(r.res.done, r.res.code, r.res.value, _warning_text(r), r.res.max_f, r.res.final_f,
+                          r.res.last_f, r.res.last_p, r.res.max_track, r.res.final_track, r.res.max_joint,
+                          r.res.saturated, r.res.lambda_2, kept[i])
+            for i, r in enumerate(runs)]

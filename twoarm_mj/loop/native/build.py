@@ -1,0 +1,181 @@
+"""Building and loading ``loop.c``, and filling its run structure from a config's parameters.
+
+``loop.c`` is compiled once per source, MuJoCo version, compiler and flags with the system's
+C compiler (``$CC``, else ``cc``) against the headers and library that ship in the ``mujoco``
+wheel, and cached in ``$TWOARM_MJ_CACHE`` (default ``~/.cache/twoarm-mj``). Before anything
+runs, the loader compares every field of ``tm_run`` as the compiler laid it out (``tm_field``)
+with the ctypes side of :mod:`~twoarm_mj.loop.native.layout`: offset, size and type.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from twoarm_mj.errors import UserFacingError
+from twoarm_mj.laws.direct_force import FEEDFORWARDS
+from twoarm_mj.loop.native import layout
+from twoarm_mj.loop.params import LoopParams
+
+__all__ = ["NativeUnavailable", "load", "fill", "ptr", "check_layout"]
+
+_HERE = Path(__file__).parent
+_SOURCES = (_HERE / "loop.c", _HERE / "run.h")
+# no -ffast-math, and no fused multiply-adds: the same arithmetic as the Python loop's, on any CPU
+_FLAGS = ("-O2", "-std=c11", "-ffp-contract=off", "-fPIC", "-shared")
+
+_D = ctypes.POINTER(ctypes.c_double)
+
+
+class NativeUnavailable(UserFacingError):
+    """The compiled loop cannot be built or loaded here (the message says why)."""
+
+
+def ptr(a: np.ndarray | None):
+    """A double* into a C-contiguous float64 array (kept alive by the caller), or NULL."""
+    if a is None:
+        return None
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+        raise ValueError(f"the native loop needs C-contiguous float64 arrays, got {a.dtype}")
+    return a.ctypes.data_as(_D)
+
+
+def _mujoco_files() -> tuple[Path, Path]:
+    root = Path(mujoco.__file__).parent
+    libs = sorted(p for p in root.glob("libmujoco*") if p.suffix != ".a")
+    if not (root / "include" / "mujoco" / "mujoco.h").is_file() or not libs:
+        raise NativeUnavailable(f"the mujoco package at {root} ships no headers or library to build against")
+    return root / "include", libs[0]
+
+
+def _cache_dir() -> Path:
+    if env := os.environ.get("TWOARM_MJ_CACHE"):
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "twoarm-mj"
+
+
+def _build() -> Path:
+    include, lib = _mujoco_files()
+    cc = os.environ.get("CC", "cc")
+    source = b"".join(p.read_bytes() for p in _SOURCES)
+    stamp = f"{mujoco.__version__}|{lib}|{cc}|{' '.join(_FLAGS)}|{sys.platform}"
+    key = hashlib.sha256(source + stamp.encode()).hexdigest()[:16]
+    target = _cache_dir() / f"loop-{key}.so"
+    if target.is_file():
+        return target
+    if shutil.which(cc) is None:
+        raise NativeUnavailable(f"no C compiler ({cc!r}) on PATH to build the native loop; "
+                                "install one or set sim.backend=python")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    os.close(fd)
+    cmd = [cc, *_FLAGS, "-I", str(include), "-I", str(_HERE), str(_SOURCES[0]), "-o", tmp, str(lib),
+           f"-Wl,-rpath,{lib.parent}", "-lm"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise NativeUnavailable(f"building the native loop failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
+        os.replace(tmp, target)  # atomic: concurrent builders (Dask workers) race harmlessly
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
+def check_layout(lib: ctypes.CDLL, expected: list[tuple[str, int, int, int]]) -> None:
+    """Raise NativeUnavailable unless ``lib``'s tm_run has ``expected`` fields (name, offset,
+    size, kind), field by field, as :func:`~twoarm_mj.loop.native.layout.fields` lists them."""
+    n = lib.tm_nfield()
+    got = []
+    for i in range(n):
+        offset, size, kind = ctypes.c_int(), ctypes.c_int(), ctypes.c_int()
+        name = lib.tm_field(i, ctypes.byref(offset), ctypes.byref(size), ctypes.byref(kind)).decode()
+        got.append((name, offset.value, size.value, kind.value))
+    for i in range(max(n, len(expected))):
+        c_side = got[i] if i < n else None
+        py_side = expected[i] if i < len(expected) else None
+        if c_side != py_side:
+            raise NativeUnavailable(f"native loop layout mismatch at field {i}: loop.c has {c_side}, "
+                                    f"layout.py has {py_side} (name, offset, size, type); rebuild run.h")
+
+
+_LIB: ctypes.CDLL | None = None
+_ERROR: NativeUnavailable | None = None
+
+
+def load() -> ctypes.CDLL:
+    """The compiled loop, built on first use; NativeUnavailable if that is impossible here."""
+    global _LIB, _ERROR
+    if _LIB is not None:
+        return _LIB
+    if _ERROR is not None:
+        raise _ERROR
+    try:
+        path = _build()
+    except NativeUnavailable as exc:
+        _ERROR = exc
+        raise
+    except OSError as exc:  # e.g. a cache folder that cannot be written
+        _ERROR = NativeUnavailable(f"building the native loop in {_cache_dir()} failed ({exc}); "
+                                   "set TWOARM_MJ_CACHE to a writable folder, or sim.backend=python")
+        raise _ERROR from None
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:  # a cached build that does not load
+        _ERROR = NativeUnavailable(f"loading the native loop {path} failed: {exc}")
+        raise _ERROR from None
+    lib.tm_nfield.restype = ctypes.c_int
+    lib.tm_field.restype = ctypes.c_char_p
+    lib.tm_field.argtypes = [ctypes.c_int] + [ctypes.POINTER(ctypes.c_int)] * 3
+    try:
+        check_layout(lib, layout.fields())
+    except NativeUnavailable as exc:
+        _ERROR = exc
+        raise
+    lib.tm_run_steps.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(layout.Run), ctypes.c_int]
+    lib.tm_run_steps.restype = ctypes.c_int
+    lib.tm_batch_steps.argtypes = [ctypes.c_void_p, ctypes.POINTER(layout.Run), ctypes.c_int]
+    lib.tm_batch_steps.restype = ctypes.c_int
+    lib.tm_split_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    _LIB = lib
+    return lib
+
+
+def fill(r: layout.Run, p: LoopParams, controller_data: mujoco.MjData | None = None) -> layout.Run:
+    """The ``par`` part of ``r`` from a run's parameters; ``st`` and ``res`` at their start."""
+    ix, par, cfg = p.index, r.par, p.cfg
+    par.qb, par.qa, par.vb, par.va = ix.qpos_b.start, ix.qpos_a.start, ix.dof_b.start, ix.dof_a.start
+    par.ctrl_b[:], par.ctrl_a[:] = ix.ctrl_b.tolist(), ix.ctrl_a.tolist()
+    par.site_a, par.site_g, par.site_o = ix.site_ee_a, ix.site_grasp, ix.site_object
+    par.body_a, par.body_g, par.ten_phi = ix.body_ee_a, ix.body_grasp, ix.tendon_phi
+    par.steps, par.nsub = p.steps, p.substeps
+    par.follower_law = list(FEEDFORWARDS).index(cfg.follower.law)
+    par.kpp[:], par.rest_phi, par.yaw_b = p.kpp.tolist(), p.rest_phi, p.yaw_b
+    par.controller_kpp[:], par.controller_rest_phi = p.controller_kpp.tolist(), p.controller_rest_phi
+    par.kpb[:], par.kdb[:] = cfg.leader.kp, cfg.leader.kd
+    par.kpf[:], par.kdf[:] = cfg.follower.kp, cfg.follower.kd
+    par.q_start[:], par.q_init_a[:] = p.q_start.tolist(), p.q_init_a.tolist()
+    par.bias[:], par.alpha = p.bias.tolist(), -1.0 if p.alpha is None else p.alpha
+    par.limit_b[:], par.limit_a[:] = p.limit_b.tolist(), p.limit_a.tolist()
+    par.det_scale, par.vmax, par.fmax, par.det_tol = p.det_scale, p.vmax, p.fmax, p.det_tol
+    par.lengths[:] = [link.length for link in cfg.scene.links]
+    par.origin_b[:] = (cfg.scene.leader_base.x, cfg.scene.leader_base.y)
+    par.half_object = cfg.scene.object.length / 2
+    if p.controller_model is not None:
+        par.controller_model, par.controller_data = p.controller_model._address, controller_data._address
+    r.st.alive = 1
+    r.res.max_f = r.res.max_track = r.res.max_joint = -math.inf
+    r.res.last_f = r.res.last_p = -1
+    r.res.lambda_2 = math.nan
+    return r

@@ -1,0 +1,163 @@
+"""Sweep files: a base config, axes over any config keys, and the points they make.
+
+A sweep file::
+
+    base: ../configs/fig3_critical.yaml    # relative to the sweep file
+    set: ["sim.duration=2.0"]              # overrides of the base, as --set
+    grid:                                  # every combination, first axis slowest
+      follower.kp: {linspace: [100, 2500, 32]}
+      follower.kd: [10, 20, 40, 60]
+    # or, instead of grid, seeded random samples:
+    # random: {samples: 500, seed: 1, axes: {follower.kp: {uniform: [100, 2500]},
+    #                                        scene.object.mass: {loguniform: [0.1, 5]}}}
+    chunk: 256                              # points per chunk
+    trace_every: 0                          # n > 0 keeps every n-th step in traces/
+
+Axis values are YAML values applied like ``--set`` (so ``leader.kp: [400, 900]`` sweeps the
+scalar gain, and a value may itself be a list).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from twoarm_mj.errors import ConfigError
+from twoarm_mj.model.config import Config
+from twoarm_mj.model.loading import load_config, load_yaml
+
+__all__ = ["SweepSpec", "RandomSpec", "load_sweep", "expand_points", "point_configs"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RandomSpec(_Strict):
+    samples: int = Field(gt=0, description="number of random points")
+    seed: int = Field(0, ge=0, description="seed of the samples")
+    axes: dict[str, dict[str, list[float]]] = Field(description="key: {uniform|loguniform|choice: [...]}")
+
+    @field_validator("axes")
+    @classmethod
+    def _dists(cls, axes):
+        for key, dist in axes.items():
+            if len(dist) != 1 or next(iter(dist)) not in ("uniform", "loguniform", "choice"):
+                raise ValueError(f"{key}: give one of uniform: [lo, hi], loguniform: [lo, hi], choice: [...]")
+            kind, args = next(iter(dist.items()))
+            if kind != "choice" and (len(args) != 2 or not args[0] < args[1]):
+                raise ValueError(f"{key}: {kind} needs [lo, hi] with lo < hi, got {args}")
+            if kind == "loguniform" and args[0] <= 0:
+                raise ValueError(f"{key}: loguniform needs lo > 0, got {args[0]}")
+        return axes
+
+
+class SweepSpec(_Strict):
+    base: str = Field(description="base config, relative to the sweep file")
+    set: tuple[str, ...] = Field((), description="overrides of the base")
+    grid: dict[str, Any] | None = Field(None, description="key: list of values, or {linspace|logspace: [a, b, n]}")
+    random: RandomSpec | None = None
+    chunk: int = Field(256, gt=0, description="points per batch")
+    trace_every: int = Field(0, ge=0, description="keep every n-th step of each point's force and errors (0: none)")
+
+    @field_validator("grid")
+    @classmethod
+    def _grid(cls, grid):
+        if grid is not None and not grid:
+            raise ValueError("grid needs at least one axis")
+        return grid
+
+
+def _axis_values(key: str, spec: Any) -> list:
+    if isinstance(spec, list):
+        if not spec:
+            raise ConfigError([f"grid.{key}: no values"])
+        return spec
+    if isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("linspace", "logspace"):
+        kind, args = next(iter(spec.items()))
+        if not (isinstance(args, list) and len(args) == 3 and float(args[2]).is_integer() and args[2] >= 1):
+            raise ConfigError([f"grid.{key}: {kind} needs [start, stop, count], got {args!r}"])
+        fn = np.linspace if kind == "linspace" else np.geomspace
+        return [float(f"{v:.12g}") for v in fn(args[0], args[1], int(args[2]))]  # no 0.39999999999999997
+    raise ConfigError([f"grid.{key}: got {spec!r}; give a list of values or {{linspace: [a, b, n]}}"])
+
+
+def expand_points(spec: SweepSpec) -> tuple[list[str], list[dict[str, Any]]]:
+    """The axis keys and one {key: value} per point, in a fixed order."""
+    if (spec.grid is None) == (spec.random is None):
+        raise ConfigError(["sweep: give exactly one of grid or random"])
+    if spec.grid is not None:
+        keys = list(spec.grid)
+        values = [_axis_values(k, spec.grid[k]) for k in keys]
+        return keys, [dict(zip(keys, combo)) for combo in itertools.product(*values)]
+    r = spec.random
+    rng = np.random.default_rng(r.seed)
+    keys = list(r.axes)
+    columns = {}
+    for key in keys:
+        kind, args = next(iter(r.axes[key].items()))
+        if kind == "uniform":
+            columns[key] = rng.uniform(args[0], args[1], r.samples)
+        elif kind == "loguniform":
+            columns[key] = np.exp(rng.uniform(np.log(args[0]), np.log(args[1]), r.samples))
+        else:
+            columns[key] = np.asarray(args, dtype=object)[rng.integers(0, len(args), r.samples)]
+    return keys, [{k: _plain(columns[k][i]) for k in keys} for i in range(r.samples)]
+
+
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError([f"sweep: file '{path}' does not exist"])
+    try:
+        data = load_yaml(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError([f"sweep: '{path}' is not valid YAML ({exc})"]) from None
+    if not isinstance(data, dict):
+        raise ConfigError([f"sweep: '{path}' must hold a mapping"])
+    try:
+        return SweepSpec.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError([f"sweep {line}" for line in _describe_sweep(exc)]) from None
+
+
+def _describe_sweep(exc: ValidationError) -> list[str]:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "sweep"
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            msg = f"unknown key; allowed: {', '.join(SweepSpec.model_fields)}"
+        lines.append(f"{loc}: {msg}")
+    return lines
+
+
+def point_configs(spec: SweepSpec, sweep_dir: Path, points: list[dict]) -> list[Config]:
+    """Validated configs of every point; bad values are reported with the point's index."""
+    base = (sweep_dir / spec.base).resolve()
+    configs, problems = [], []
+    for i, params in enumerate(points):
+        sets = [*spec.set, *(f"{k}={json.dumps(v)}" for k, v in params.items())]
+        try:
+            configs.append(load_config(base, sets))
+        except ConfigError as exc:
+            problems += [f"point {i} ({params}): {line}" for line in exc.problems]
+            if len(problems) >= 10:
+                break
+    if problems:
+        raise ConfigError(problems)
+    return configs
+
+
+# --------------------------------------------------------------------------------------------
+# Running
