@@ -20,6 +20,12 @@ def run_config(name: str, sets: tuple[str, ...] = ()) -> RunResult:
     return simulate(load_config(ROOT / "configs" / f"{name}.yaml", list(sets)))
 
 
+@functools.lru_cache(maxsize=None)
+def run_file(path: Path, sets: tuple[str, ...] = ()) -> RunResult:
+    """Simulate a config file with overrides, once per session."""
+    return simulate(load_config(path, list(sets)))
+
+
 @pytest.fixture
 def root() -> Path:
     return ROOT

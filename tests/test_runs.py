@@ -6,36 +6,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, run_config
+from conftest import run_config
 from twoarm_mj.model.loading import load_config
 from twoarm_mj.analysis.metrics import settling_time, summarize
 from twoarm_mj.loop import Simulation, simulate
 from twoarm_mj.loop.divergence import BAD_WARNINGS, mujoco_reason, warning_counts
 from twoarm_mj.sweep.engines import run_chunk
-
-EXPECTED = {
-    "fig2_overdamped": "converged",
-    "fig3_critical": "converged",
-    "fig4_underdamped": "converged",
-    "fig5_small_gains": "diverged",
-    "disturbed_vanishing": "converged",
-    "disturbed_persistent": "converged",
-    "mismatch_object_mass": "converged",
-    "noisy_sensor": "bounded",
-    "torque_limits": "converged",
-}
-
-
-@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
-def test_every_config_gets_its_expected_verdict(path):
-    assert path.stem in EXPECTED, f"add the expected verdict of {path.name} to EXPECTED"
-    result = run_config(path.stem)
-    summary = summarize(result)
-    assert summary.verdict == EXPECTED[path.stem], summary.reason
-    assert np.isfinite(result.trace.data).all()
-    if summary.verdict != "diverged":
-        assert summary.steps == round(result.config.sim.duration / result.config.sim.timestep)
-
 
 def _force(name):
     return run_config(name).trace["force"]

@@ -136,13 +136,13 @@ def desired_motion_q(cfg: Config, model: mujoco.MjModel, ix: SceneIndex, times: 
             mats[i, 3] = planar(ix.dof_a) @ np.linalg.inv(M[ix.dof_a, ix.dof_a])
     flat = mats.reshape(len(grid), -1)
     rows = np.stack([np.interp(times, times[grid], flat[:, j]) for j in range(flat.shape[1])], axis=1)
-    Hb_inv, J_g, Jd_g, JaHa_inv = (rows.reshape(n, 4, 3, 3)[:, i] for i in range(4))
+    Hb_inv, J_g, J_g_dot, JaHa_inv = (rows.reshape(n, 4, 3, 3)[:, i] for i in range(4))
     kpp = np.asarray(cfg.scene.gripper_stiffness)
     mv = lambda A, x: np.einsum("nij,nj->ni", A, x)  # noqa: E731
     q_e = mv(Hb_inv, dist_b)
     q_f = kpp * (mv(JaHa_inv, dist_a) - mv(J_g, q_e))
     if paper:  # the leader's commanded motion drives the force loop (Eq. 17)
-        q_f -= kpp * (mv(J_g, qdd_d) + mv(Jd_g, qd_d))
+        q_f -= kpp * (mv(J_g, qdd_d) + mv(J_g_dot, qd_d))
     return np.hstack([q_e, q_f])
 
 

@@ -84,7 +84,8 @@ class _LazyProgress:
 @app.command()
 def run(
     config: Path = typer.Argument(..., help="YAML config, e.g. configs/fig3_critical.yaml"),
-    out_dir: Optional[Path] = typer.Option(None, "--out", help="run folder [default: runs/<config stem>/]"),
+    out_dir: Optional[Path] = typer.Option(None, "--out", help=(
+        "run folder [default: runs/<config stem>/, or runs/<config stem>-<hash of the --set overrides>/]")),
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
     no_recording: bool = typer.Option(False, "--no-recording", help="skip recording.rrd"),
     plot: bool = typer.Option(False, "--plot", help="also write plot.png (the paper's figure layout)"),
@@ -93,13 +94,11 @@ def run(
     """Simulate one config and write its run folder (Ctrl-C stops it and keeps what ran)."""
 
     def body() -> None:
-        from twoarm_mj.io.rundir import write_run
+        from twoarm_mj.io.rundir import check_target, run_folder, write_run
         from twoarm_mj.loop import Simulation
 
-        from twoarm_mj.io.rundir import check_target
-
         cfg = load_config(config, sets or [])
-        target = out_dir if out_dir is not None else Path("runs") / config.stem
+        target = out_dir if out_dir is not None else run_folder(Path("runs"), config, sets or [])
         check_target(target, force=force)  # before simulating: refuse early, write nothing
         sim = Simulation(cfg)
         bar = _LazyProgress(f"simulating {config.name}")
@@ -121,6 +120,8 @@ def figures(
     out_dir: Path = typer.Option(Path("figures"), "--out", help="where the PNGs go"),
     runs_dir: Path = typer.Option(Path("runs"), "--runs", help="run folders to reuse or write"),
     configs_dir: Path = typer.Option(Path("configs"), "--configs", help="folder holding the paper's fig*.yaml"),
+    sets: Optional[List[str]] = typer.Option(None, "--set", help=(
+        "override a key of all four configs, e.g. a law of your own (repeatable)")),
     force: bool = typer.Option(False, "--force", help="replace run folders that hold other runs"),
 ) -> None:
     """Write fig2.png ... fig5.png (the paper's Figs. 2-5) and compare.png, running what is missing."""
@@ -128,7 +129,7 @@ def figures(
     def body() -> None:
         from twoarm_mj.io.figures import PAPER_FIGURES, compare_figure, run_figure, save
         from twoarm_mj.io.ownership import check_overwritable, write_marker
-        from twoarm_mj.io.rundir import run_or_reuse
+        from twoarm_mj.io.rundir import run_or_reuse, run_folder
 
         paths = {key: configs_dir / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
         missing = [f"--configs: '{p}' does not exist (run from the repository root or pass --configs)"
@@ -141,7 +142,8 @@ def figures(
         write_marker(out_dir, "figures", names)
         panels = []
         for key, (stem, title) in PAPER_FIGURES.items():
-            stored, reused = run_or_reuse(load_config(paths[key]), runs_dir / stem, force=force)
+            stored, reused = run_or_reuse(load_config(paths[key], sets or []),
+                                          run_folder(runs_dir, paths[key], sets or []), force=force)
             save(run_figure(stored.trace, stored.summary, stored.config, title), out_dir / f"{key}.png")
             panels.append((title, stored.trace, stored.summary))
             out.print(f"{key}.png  {stem}: {stored.summary.verdict} "
@@ -185,17 +187,17 @@ def analyze(
     def body() -> None:
         from twoarm_mj.analysis.evaluate import evaluate
         from twoarm_mj.analysis.lyapunov import gain_constants
-        from twoarm_mj.io.rundir import read_run, run_or_reuse
+        from twoarm_mj.io.rundir import read_run, run_folder, run_or_reuse
+        from twoarm_mj.laws import builtin_laws
         from twoarm_mj.loop.result import RunResult
 
         if target.is_dir():
             stored = read_run(target)
         else:
             cfg = load_config(target, sets or [])
-            C = [*cfg.leader.kd, *cfg.follower.kd]
-            G = [*cfg.leader.kp, *cfg.follower.kp]
-            print_constants(gain_constants(C, G))  # from the gains alone, before any simulation
-            stored, reused = run_or_reuse(cfg, runs_dir / target.stem, force=force)
+            if builtin_laws(cfg):  # the constants of the test, from the gains alone, before any simulation
+                print_constants(gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp]))
+            stored, reused = run_or_reuse(cfg, run_folder(runs_dir, target, sets or []), force=force)
             out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
         stab = stored.summary.stability
         if stab is None:  # a run folder from before the analysis existed
@@ -205,6 +207,8 @@ def analyze(
             from twoarm_mj.analysis.lyapunov import GainConstants
 
             print_constants(GainConstants(**{k: stab[k] for k in GainConstants.__dataclass_fields__}))
+        if stab.get("applies") is False:
+            print_summary(stored.summary, stored.path)
         print_stability(stab)
 
     _guard(body)

@@ -6,6 +6,7 @@ so a failure or a kill mid-write never leaves a half-written run folder under th
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -23,7 +24,7 @@ from twoarm_mj.io.recording import write_recording
 from twoarm_mj.loop import RunResult, simulate
 from twoarm_mj.loop.trace import Trace
 
-__all__ = ["write_run", "read_run", "StoredRun", "run_or_reuse", "check_target", "FILES"]
+__all__ = ["write_run", "read_run", "StoredRun", "run_or_reuse", "check_target", "run_folder", "FILES"]
 
 FILES = ("trace.parquet", "summary.json", "config.yaml", "recording.rrd")
 
@@ -103,6 +104,14 @@ def read_run(path: str | Path) -> StoredRun:
     except (OSError, ValueError, TypeError) as exc:  # missing files, another version's columns
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError([f"run folder '{path}' cannot be read ({first}); run its config again"]) from None
+
+
+def run_folder(runs: Path, config: Path, sets: list[str] | tuple[str, ...] = ()) -> Path:
+    """The default run folder of a config: ``runs/<stem>/``, or with ``--set`` overrides
+    ``runs/<stem>-<hash>/``, a short hash of the overrides, so the config's own run stays."""
+    if not sets:
+        return runs / config.stem
+    return runs / f"{config.stem}-{hashlib.sha256(chr(10).join(sets).encode()).hexdigest()[:8]}"
 
 
 def check_target(out: Path, *, force: bool) -> None:

@@ -37,15 +37,10 @@ def builtin_laws(cfg) -> bool:
 def load_class(ref: str) -> Any:
     """The object ``package.module:Name`` refers to; ``ImportError``/``AttributeError`` if none."""
     module, _, name = ref.partition(":")
-    try:
-        mod = importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        cwd = os.getcwd()
-        if cwd in sys.path or not (exc.name and module.startswith(exc.name)):
-            raise
-        sys.path.insert(0, cwd)  # as `python -m` would: laws next to the user's configs
-        mod = importlib.import_module(module)
-    return getattr(mod, name)
+    cwd = os.getcwd()
+    if cwd not in sys.path:
+        sys.path.insert(0, cwd)  # as `python -m` would: laws beside the user's configs come first
+    return getattr(importlib.import_module(module), name)
 
 
 def _make(arm: str, section) -> Any:
@@ -101,5 +96,8 @@ def _problem(arm: str, section) -> str | None:
 def check_laws(cfg) -> None:
     """Raise ConfigError naming the key, the value and what was expected for a bad law reference."""
     problems = [p for arm in ("leader", "follower") if (p := _problem(arm, getattr(cfg, arm))) is not None]
+    if not problems and cfg.sim.backend.value == "native" and not builtin_laws(cfg):
+        problems.append(f"sim.backend: got native; the compiled loop runs only the built-in laws (leader.law "
+                        f"{cfg.leader.law}, follower.law {cfg.follower.law}): use auto or python")
     if problems:
         raise ConfigError(problems)

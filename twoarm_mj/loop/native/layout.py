@@ -28,7 +28,7 @@ PARTS = {
         ("site_o", "int", 1), ("body_a", "int", 1), ("body_g", "int", 1), ("ten_phi", "int", 1),
         ("steps", "int", 1), ("nsub", "int", 1), ("follower_law", "int", 1), ("trace_every", "int", 1),
         ("kpp", "double", 3), ("rest_phi", "double", 1), ("yaw_b", "double", 1),  # the plant's K_pp, rest angle
-        ("controller_kpp", "double", 3), ("controller_rest_phi", "double", 1),  # the controllers' beliefs
+        ("controller_kpp", "double", 3), ("controller_rest_phi", "double", 1),  # the controller model's
         ("kpb", "double", 3), ("kdb", "double", 3), ("kpf", "double", 3), ("kdf", "double", 3),
         ("q_start", "double", 3), ("q_init_a", "double", 3),  # the initial state (batched runs)
         ("bias", "double", 3), ("alpha", "double", 1),  # sensor; alpha < 0: no filter
