@@ -22,7 +22,6 @@ from typing import Iterator
 import mujoco
 import numpy as np
 
-from twoarm_mj.laws import builtin_laws
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.disturbance import disturbance_series
 from twoarm_mj.model.kinematics import initial_state, leader_ik
@@ -61,7 +60,6 @@ class LoopParams:
         bias, sigma: (3,) sensor bias and noise std; alpha: filter constant, None without.
         limit_b, limit_a: (3,) torque limits [N m] (inf: none).
         vmax, fmax, det_tol, det_scale: divergence thresholds and 1 / (l1 l2).
-        builtin: both laws are built-in (the compiled loop can run them).
     """
 
     def __init__(self, cfg: Config):
@@ -92,13 +90,20 @@ class LoopParams:
         self.vmax, self.fmax, self.det_tol = cfg.sim.max_joint_velocity, cfg.sim.max_force, cfg.sim.singular_tolerance
         l1, l2, _ = (link.length for link in cfg.scene.links)
         self.det_scale = 1.0 / (l1 * l2)
-        self.builtin = builtin_laws(cfg)
 
     def initial_data(self, model: mujoco.MjModel | None = None) -> mujoco.MjData:
         """A fresh mjData of ``model`` (default: the plant) at the run's initial state, at rest."""
         data = mujoco.MjData(model or self.model)
         data.qpos[self.index.qpos_b], data.qpos[self.index.qpos_a] = self.q_start, self.q_init_a
         return data
+
+    def window_key(self) -> tuple:
+        """What :meth:`windows` depends on: runs with equal keys get equal windows. The last
+        item is whether the run is disturbed at all."""
+        c = self.cfg
+        noise = (c.sensing.seed, tuple(self.sigma)) if self.sigma.any() else None
+        return (self.steps, self.period, tuple(self.q_start), tuple(self.q_goal), c.task.move_time, noise,
+                c.disturbance.model_dump_json(), bool(c.disturbance.leader or c.disturbance.follower))
 
     def windows(self) -> Iterator[Window]:
         """The run's inputs, WINDOW steps at a time from step 0 (a fresh, seeded stream per call)."""

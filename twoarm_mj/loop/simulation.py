@@ -21,7 +21,8 @@ import mujoco
 import numpy as np
 
 from twoarm_mj.laws import builtin_laws
-from twoarm_mj.loop import native
+from twoarm_mj.loop.native.build import NativeUnavailable, load
+from twoarm_mj.loop.native.single import run_single
 from twoarm_mj.loop.divergence import BAD_WARNINGS, Code, Divergence, mujoco_reason, reason, warning_counts
 from twoarm_mj.loop.params import LoopParams, Window
 from twoarm_mj.loop.reference import run_reference
@@ -41,9 +42,9 @@ def backend_for(cfg: Config) -> str:
     if cfg.sim.backend is Backend.PYTHON or not builtin_laws(cfg):
         return "python"
     try:
-        native.load()
+        load()
         return "native"
-    except native.NativeUnavailable as exc:
+    except NativeUnavailable as exc:
         if cfg.sim.backend is Backend.NATIVE:
             raise
         if not _NOTICED:
@@ -91,7 +92,7 @@ class Simulation:
         mujoco.set_mju_user_warning(lambda text: messages.append(text.strip()))
         start = _time.perf_counter()
         try:
-            loop = native.run_single if backend == "native" else run_reference
+            loop = run_single if backend == "native" else run_reference
             loop(p, d, rows, stop, fill_window, progress, every)
         except KeyboardInterrupt:  # keep the rows done so far; the caller marks the run
             interrupted = True

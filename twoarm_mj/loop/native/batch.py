@@ -20,9 +20,9 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from twoarm_mj.loop.divergence import BAD_WARNINGS
-from twoarm_mj.loop.native import layout
+import twoarm_mj.loop.native.layout as layout
 from twoarm_mj.loop.native.build import fill, load, ptr
-from twoarm_mj.loop.native.single import set_window
+from twoarm_mj.loop.native.single import apply_inputs, window_inputs
 from twoarm_mj.loop.params import LoopParams
 
 __all__ = ["NativeResults", "run_batch"]
@@ -119,20 +119,27 @@ def run_batch(points: Sequence[LoopParams], *, nthread: int = 0, trace_every: in
         kept.append(np.full((-(-p.steps // trace_every), 8), np.nan) if trace_every else None)
         if trace_every:
             r.par.trace_every, r.inp.kept = trace_every, ptr(kept[i])
-    disturbed = [bool(p.cfg.disturbance.leader or p.cfg.disturbance.follower) for p in points]
-    streams = [p.windows() for p in points]
+    groups: dict[tuple, list[int]] = {}  # points with the same inputs share their windows (a gain sweep: all)
+    for i, p in enumerate(points):
+        groups.setdefault(p.window_key(), []).append(i)
+    streams = {key: points[ids[0]].windows() for key, ids in groups.items()}
     b, models_ref = _make_batch(lib, [p.model for p in points], nthread)
     total = max(p.steps for p in points)
     mujoco.set_mju_user_warning(lambda text: None)  # counted per point instead; named in its reason
     try:
         k1 = 0
         while any(r.st.alive for r in runs):
-            alive_windows = []  # the windows' arrays, alive until the C call returns
-            for i, stream in enumerate(streams):
-                win = next(stream, None) if runs[i].st.alive else None
-                if win is not None:
-                    alive_windows.append(set_window(runs[i], win, disturbed[i]))
-                    k1 = max(k1, win.k0 + len(win.times))
+            keep = []  # the windows' arrays, alive until the C call returns
+            for key, ids in groups.items():
+                live = [i for i in ids if runs[i].st.alive]
+                if not live:
+                    continue
+                win = next(streams[key])
+                arrays, pointers = window_inputs(win, disturbed=bool(key[-1]))
+                keep.append(arrays)
+                for i in live:
+                    apply_inputs(runs[i], pointers)
+                k1 = max(k1, win.k0 + len(win.times))
             if lib.tm_batch_steps(b, runs, k1):
                 status = lib.mjb_status(b)
                 ids = np.array([i for i in range(n) if status[i]])

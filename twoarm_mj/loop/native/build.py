@@ -1,6 +1,6 @@
-"""Building and loading ``loop.c``, and filling its run structure from a config's parameters.
+"""Building and loading ``loop.c`` and ``step.c``, and filling their run structure from a config.
 
-``loop.c`` is compiled once per source, MuJoCo version, compiler and flags with the system's
+The sources are compiled once per source, MuJoCo version, compiler and flags with the system's
 C compiler (``$CC``, else ``cc``) against the headers and library that ship in the ``mujoco``
 wheel, and cached in ``$TWOARM_MJ_CACHE`` (default ``~/.cache/twoarm-mj``). Before anything
 runs, the loader compares every field of ``tm_run`` as the compiler laid it out (``tm_field``)
@@ -24,13 +24,14 @@ import numpy as np
 
 from twoarm_mj.errors import UserFacingError
 from twoarm_mj.laws.direct_force import FEEDFORWARDS
-from twoarm_mj.loop.native import layout
+import twoarm_mj.loop.native.layout as layout
 from twoarm_mj.loop.params import LoopParams
 
 __all__ = ["NativeUnavailable", "load", "fill", "ptr", "check_layout"]
 
 _HERE = Path(__file__).parent
-_SOURCES = (_HERE / "loop.c", _HERE / "run.h")
+_SOURCES = (_HERE / "loop.c", _HERE / "step.c")
+_HEADERS = (_HERE / "step.h", _HERE / "run.h")
 # no -ffast-math, and no fused multiply-adds: the same arithmetic as the Python loop's, on any CPU
 _FLAGS = ("-O2", "-std=c11", "-ffp-contract=off", "-fPIC", "-shared")
 
@@ -68,7 +69,7 @@ def _cache_dir() -> Path:
 def _build() -> Path:
     include, lib = _mujoco_files()
     cc = os.environ.get("CC", "cc")
-    source = b"".join(p.read_bytes() for p in _SOURCES)
+    source = b"".join(p.read_bytes() for p in (*_SOURCES, *_HEADERS))
     stamp = f"{mujoco.__version__}|{lib}|{cc}|{' '.join(_FLAGS)}|{sys.platform}"
     key = hashlib.sha256(source + stamp.encode()).hexdigest()[:16]
     target = _cache_dir() / f"loop-{key}.so"
@@ -80,7 +81,7 @@ def _build() -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)
-    cmd = [cc, *_FLAGS, "-I", str(include), "-I", str(_HERE), str(_SOURCES[0]), "-o", tmp, str(lib),
+    cmd = [cc, *_FLAGS, "-I", str(include), "-I", str(_HERE), *map(str, _SOURCES), "-o", tmp, str(lib),
            f"-Wl,-rpath,{lib.parent}", "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True)

@@ -13,6 +13,7 @@ compares them with the ctypes side field by field before it runs anything.
 from __future__ import annotations
 
 import ctypes
+import itertools
 
 from twoarm_mj.laws.direct_force import FEEDFORWARDS
 from twoarm_mj.loop.divergence import BAD_WARNINGS, Code
@@ -103,7 +104,10 @@ def header() -> str:
              "enum { " + ", ".join(f"TM_COL_{g.upper()} = {s.start}" for g, s in col.items()) + " };", ""]
     for name, (_, decl) in PARTS.items():
         lines.append("typedef struct {")
-        lines += [f"  {t} {f}{f'[{n}]' if n > 1 else ''};" for f, t, n in decl]
+        for kind, group in itertools.groupby(decl, key=lambda field: field[1]):  # runs of one type per line
+            names = [f"{f}[{n}]" if n > 1 else f for f, _, n in group]
+            per_line = 1 if kind.endswith("*") else 8  # `T* a, b` would not make b a pointer
+            lines += [f"  {kind} {', '.join(names[i:i + per_line])};" for i in range(0, len(names), per_line)]
         lines.append(f"}} {name};")
     lines += ["typedef struct {"] + [f"  {name} {member};" for name, (member, _) in PARTS.items()] + ["} tm_run;", ""]
     lines += ["/* every field's offset, size and type, for the loader's check (tm_field in loop.c) */",
@@ -112,8 +116,9 @@ def header() -> str:
               "#define TM_FIELD(part, f, e) {#part \".\" #f, offsetof(tm_run, part.f), "
               "sizeof(((tm_run*)0)->part.f), TM_KIND(((tm_run*)0)->part.f e)}",
               "static const struct { const char* name; size_t offset, size; int kind; } TM_FIELDS[] = {"]
-    for name, (member, decl) in PARTS.items():
-        lines += [f"  TM_FIELD({member}, {f}, {'[0]' if n > 1 else ''})," for f, _, n in decl]
+    entries = [f"TM_FIELD({member}, {f}, {'[0]' if n > 1 else ''})," for member, decl in
+               ((m, d) for m, d in PARTS.values()) for f, _, n in decl]
+    lines += ["  " + " ".join(entries[i:i + 3]) for i in range(0, len(entries), 3)]
     lines += ["};", "#endif", ""]
     return "\n".join(lines)
 

@@ -16,46 +16,11 @@ enum { TM_PAPER = 0, TM_DECOUPLED = 1 };
 enum { TM_COL_TIME = 0, TM_COL_FORCE = 1, TM_COL_FORCE_DOT = 4, TM_COL_ERROR = 7, TM_COL_ERROR_DOT = 10, TM_COL_LEADER_POSE = 13, TM_COL_LEADER_POSE_DES = 16, TM_COL_TAU_LEADER = 19, TM_COL_TAU_FOLLOWER = 22, TM_COL_LEADER_Q = 25, TM_COL_LEADER_QD = 28, TM_COL_FOLLOWER_Q = 31, TM_COL_FOLLOWER_QD = 34, TM_COL_FOLLOWER_DET = 37, TM_COL_DIST_LEADER = 38, TM_COL_DIST_FOLLOWER = 41, TM_COL_FORCE_MEAS = 44, TM_COL_SAT_LEADER = 47, TM_COL_SAT_FOLLOWER = 48 };
 
 typedef struct {
-  int qb;
-  int qa;
-  int vb;
-  int va;
-  int ctrl_b[3];
-  int ctrl_a[3];
-  int site_a;
-  int site_g;
-  int site_o;
-  int body_a;
-  int body_g;
-  int ten_phi;
-  int steps;
-  int nsub;
-  int follower_law;
-  int trace_every;
-  double kpp[3];
-  double rest_phi;
-  double yaw_b;
-  double controller_kpp[3];
-  double controller_rest_phi;
-  double kpb[3];
-  double kdb[3];
-  double kpf[3];
-  double kdf[3];
-  double q_start[3];
-  double q_init_a[3];
-  double bias[3];
-  double alpha;
-  double limit_b[3];
-  double limit_a[3];
-  double det_scale;
-  double vmax;
-  double fmax;
-  double det_tol;
-  double lengths[3];
-  double origin_b[2];
-  double half_object;
-  double force_band;
-  double position_band;
+  int qb, qa, vb, va, ctrl_b[3], ctrl_a[3], site_a, site_g;
+  int site_o, body_a, body_g, ten_phi, steps, nsub, follower_law, trace_every;
+  double kpp[3], rest_phi, yaw_b, controller_kpp[3], controller_rest_phi, kpb[3], kdb[3], kpf[3];
+  double kdf[3], q_start[3], q_init_a[3], bias[3], alpha, limit_b[3], limit_a[3], det_scale;
+  double vmax, fmax, det_tol, lengths[3], origin_b[2], half_object, force_band, position_band;
   double noise_floor;
   const mjModel* controller_model;
   mjData* controller_data;
@@ -74,31 +39,12 @@ typedef struct {
   double* kept;
 } tm_inputs;
 typedef struct {
-  int k;
-  int started;
-  int det0_set;
-  int filt_set;
-  int alive;
-  double det0;
-  double F_filt[3];
-  double F_dot_filt[3];
-  double peak;
+  int k, started, det0_set, filt_set, alive;
+  double det0, F_filt[3], F_dot_filt[3], peak;
 } tm_state;
 typedef struct {
-  int done;
-  int code;
-  int saturated;
-  int last_f;
-  int last_p;
-  int warned[4];
-  int warn_info[4];
-  double value;
-  double max_f;
-  double max_track;
-  double max_joint;
-  double final_f;
-  double final_track;
-  double lambda_2;
+  int done, code, saturated, last_f, last_p, warned[4], warn_info[4];
+  double value, max_f, max_track, max_joint, final_f, final_track, lambda_2;
 } tm_results;
 typedef struct {
   tm_params par;
@@ -111,82 +57,31 @@ typedef struct {
 #define TM_KIND(x) _Generic((x), int: 1, double: 2, const double*: 3, double*: 4, const mjModel*: 5, mjData*: 6, default: 0)
 #define TM_FIELD(part, f, e) {#part "." #f, offsetof(tm_run, part.f), sizeof(((tm_run*)0)->part.f), TM_KIND(((tm_run*)0)->part.f e)}
 static const struct { const char* name; size_t offset, size; int kind; } TM_FIELDS[] = {
-  TM_FIELD(par, qb, ),
-  TM_FIELD(par, qa, ),
-  TM_FIELD(par, vb, ),
-  TM_FIELD(par, va, ),
-  TM_FIELD(par, ctrl_b, [0]),
-  TM_FIELD(par, ctrl_a, [0]),
-  TM_FIELD(par, site_a, ),
-  TM_FIELD(par, site_g, ),
-  TM_FIELD(par, site_o, ),
-  TM_FIELD(par, body_a, ),
-  TM_FIELD(par, body_g, ),
-  TM_FIELD(par, ten_phi, ),
-  TM_FIELD(par, steps, ),
-  TM_FIELD(par, nsub, ),
-  TM_FIELD(par, follower_law, ),
-  TM_FIELD(par, trace_every, ),
-  TM_FIELD(par, kpp, [0]),
-  TM_FIELD(par, rest_phi, ),
-  TM_FIELD(par, yaw_b, ),
-  TM_FIELD(par, controller_kpp, [0]),
-  TM_FIELD(par, controller_rest_phi, ),
-  TM_FIELD(par, kpb, [0]),
-  TM_FIELD(par, kdb, [0]),
-  TM_FIELD(par, kpf, [0]),
-  TM_FIELD(par, kdf, [0]),
-  TM_FIELD(par, q_start, [0]),
-  TM_FIELD(par, q_init_a, [0]),
-  TM_FIELD(par, bias, [0]),
-  TM_FIELD(par, alpha, ),
-  TM_FIELD(par, limit_b, [0]),
-  TM_FIELD(par, limit_a, [0]),
-  TM_FIELD(par, det_scale, ),
-  TM_FIELD(par, vmax, ),
-  TM_FIELD(par, fmax, ),
-  TM_FIELD(par, det_tol, ),
-  TM_FIELD(par, lengths, [0]),
-  TM_FIELD(par, origin_b, [0]),
-  TM_FIELD(par, half_object, ),
-  TM_FIELD(par, force_band, ),
-  TM_FIELD(par, position_band, ),
-  TM_FIELD(par, noise_floor, ),
-  TM_FIELD(par, controller_model, ),
-  TM_FIELD(par, controller_data, ),
-  TM_FIELD(inp, k0, ),
-  TM_FIELD(inp, times, ),
-  TM_FIELD(inp, q_des, ),
-  TM_FIELD(inp, qd_des, ),
-  TM_FIELD(inp, qdd_des, ),
-  TM_FIELD(inp, dist_b, ),
-  TM_FIELD(inp, dist_a, ),
-  TM_FIELD(inp, noise, ),
-  TM_FIELD(inp, q0, ),
-  TM_FIELD(inp, rows, ),
-  TM_FIELD(inp, kept, ),
-  TM_FIELD(st, k, ),
-  TM_FIELD(st, started, ),
-  TM_FIELD(st, det0_set, ),
-  TM_FIELD(st, filt_set, ),
-  TM_FIELD(st, alive, ),
-  TM_FIELD(st, det0, ),
-  TM_FIELD(st, F_filt, [0]),
-  TM_FIELD(st, F_dot_filt, [0]),
-  TM_FIELD(st, peak, ),
-  TM_FIELD(res, done, ),
-  TM_FIELD(res, code, ),
-  TM_FIELD(res, saturated, ),
-  TM_FIELD(res, last_f, ),
-  TM_FIELD(res, last_p, ),
-  TM_FIELD(res, warned, [0]),
-  TM_FIELD(res, warn_info, [0]),
-  TM_FIELD(res, value, ),
-  TM_FIELD(res, max_f, ),
-  TM_FIELD(res, max_track, ),
-  TM_FIELD(res, max_joint, ),
-  TM_FIELD(res, final_f, ),
-  TM_FIELD(res, final_track, ),
-  TM_FIELD(res, lambda_2, ),
+  TM_FIELD(par, qb, ), TM_FIELD(par, qa, ), TM_FIELD(par, vb, ),
+  TM_FIELD(par, va, ), TM_FIELD(par, ctrl_b, [0]), TM_FIELD(par, ctrl_a, [0]),
+  TM_FIELD(par, site_a, ), TM_FIELD(par, site_g, ), TM_FIELD(par, site_o, ),
+  TM_FIELD(par, body_a, ), TM_FIELD(par, body_g, ), TM_FIELD(par, ten_phi, ),
+  TM_FIELD(par, steps, ), TM_FIELD(par, nsub, ), TM_FIELD(par, follower_law, ),
+  TM_FIELD(par, trace_every, ), TM_FIELD(par, kpp, [0]), TM_FIELD(par, rest_phi, ),
+  TM_FIELD(par, yaw_b, ), TM_FIELD(par, controller_kpp, [0]), TM_FIELD(par, controller_rest_phi, ),
+  TM_FIELD(par, kpb, [0]), TM_FIELD(par, kdb, [0]), TM_FIELD(par, kpf, [0]),
+  TM_FIELD(par, kdf, [0]), TM_FIELD(par, q_start, [0]), TM_FIELD(par, q_init_a, [0]),
+  TM_FIELD(par, bias, [0]), TM_FIELD(par, alpha, ), TM_FIELD(par, limit_b, [0]),
+  TM_FIELD(par, limit_a, [0]), TM_FIELD(par, det_scale, ), TM_FIELD(par, vmax, ),
+  TM_FIELD(par, fmax, ), TM_FIELD(par, det_tol, ), TM_FIELD(par, lengths, [0]),
+  TM_FIELD(par, origin_b, [0]), TM_FIELD(par, half_object, ), TM_FIELD(par, force_band, ),
+  TM_FIELD(par, position_band, ), TM_FIELD(par, noise_floor, ), TM_FIELD(par, controller_model, ),
+  TM_FIELD(par, controller_data, ), TM_FIELD(inp, k0, ), TM_FIELD(inp, times, ),
+  TM_FIELD(inp, q_des, ), TM_FIELD(inp, qd_des, ), TM_FIELD(inp, qdd_des, ),
+  TM_FIELD(inp, dist_b, ), TM_FIELD(inp, dist_a, ), TM_FIELD(inp, noise, ),
+  TM_FIELD(inp, q0, ), TM_FIELD(inp, rows, ), TM_FIELD(inp, kept, ),
+  TM_FIELD(st, k, ), TM_FIELD(st, started, ), TM_FIELD(st, det0_set, ),
+  TM_FIELD(st, filt_set, ), TM_FIELD(st, alive, ), TM_FIELD(st, det0, ),
+  TM_FIELD(st, F_filt, [0]), TM_FIELD(st, F_dot_filt, [0]), TM_FIELD(st, peak, ),
+  TM_FIELD(res, done, ), TM_FIELD(res, code, ), TM_FIELD(res, saturated, ),
+  TM_FIELD(res, last_f, ), TM_FIELD(res, last_p, ), TM_FIELD(res, warned, [0]),
+  TM_FIELD(res, warn_info, [0]), TM_FIELD(res, value, ), TM_FIELD(res, max_f, ),
+  TM_FIELD(res, max_track, ), TM_FIELD(res, max_joint, ), TM_FIELD(res, final_f, ),
+  TM_FIELD(res, final_track, ), TM_FIELD(res, lambda_2, ),
 };
 #endif

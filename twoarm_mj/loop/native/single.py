@@ -6,22 +6,25 @@ import ctypes
 
 import numpy as np
 
-from twoarm_mj.loop.native import layout
+import twoarm_mj.loop.native.layout as layout
 from twoarm_mj.loop.native.build import fill, load, ptr
 
-__all__ = ["run_single", "set_window"]
+__all__ = ["run_single", "window_inputs", "apply_inputs"]
 
 
-def set_window(r: layout.Run, win, disturbed: bool) -> list[np.ndarray]:
-    """Point ``r``'s inputs at a window's arrays; returns them, to be kept alive by the caller."""
+def window_inputs(win, disturbed: bool) -> tuple[list, tuple]:
+    """A window's arrays (to be kept alive by the caller) and the pointers ``apply_inputs`` sets."""
     keep = [np.ascontiguousarray(a, dtype=float) for a in (win.times, win.q_des, win.qd_des, win.qdd_des,
                                                            win.dist_b, win.dist_a)]
     noise = None if win.noise is None else np.ascontiguousarray(win.noise)
-    r.inp.k0 = win.k0
-    r.inp.times, r.inp.q_des, r.inp.qd_des, r.inp.qdd_des = (ptr(a) for a in keep[:4])
-    r.inp.dist_b, r.inp.dist_a = (ptr(keep[4]), ptr(keep[5])) if disturbed else (None, None)
-    r.inp.noise = ptr(noise)
-    return keep + [noise]
+    dist = (ptr(keep[4]), ptr(keep[5])) if disturbed else (None, None)
+    return keep + [noise], (win.k0, *(ptr(a) for a in keep[:4]), *dist, ptr(noise))
+
+
+def apply_inputs(r: layout.Run, pointers: tuple) -> None:
+    """Point ``r``'s inputs at a window (``window_inputs``' pointers)."""
+    i = r.inp
+    i.k0, i.times, i.q_des, i.qd_des, i.qdd_des, i.dist_b, i.dist_a, i.noise = pointers
 
 
 def run_single(p, d, rows: np.ndarray, stop, fill_window, progress, every: int) -> None:
@@ -34,7 +37,8 @@ def run_single(p, d, rows: np.ndarray, stop, fill_window, progress, every: int) 
     m_ptr, d_ptr, r_ref = p.model._address, d._address, ctypes.byref(r)
     for win in p.windows():
         fill_window(win)
-        keep = set_window(r, win, disturbed)  # noqa: F841 - alive for the C call
+        keep, pointers = window_inputs(win, disturbed)  # noqa: F841 - keep: alive for the C call
+        apply_inputs(r, pointers)
         r.inp.rows = ptr(rows[win.k0:])
         k1 = win.k0 + len(win.times)
         code = lib.tm_run_steps(m_ptr, d_ptr, r_ref, k1)
