@@ -1,4 +1,4 @@
-"""The coupled error system of Eq. 18, reconstructed from a run (notes/control-laws.md).
+"""The coupled error system of Eq. 18, reconstructed from a run (docs/control-laws.md).
 
     X = [E; F],  Y = X' = [E'; F'],  X'' + C X' + G X = Q(t, X, Y)
 

@@ -1,4 +1,4 @@
-"""The Lyapunov test of Section 5 (Eqs. 19-35, with the signs of notes/control-laws.md).
+"""The Lyapunov test of Section 5 (Eqs. 19-35, with the signs of docs/control-laws.md).
 
     V = 1/2 z^T P z,  z = [X; Y],  P = [[C^2 + 2G, C], [C, 2I]]                     (Eq. 21)
     lambda_c = min eig C, lambda_mc = max eig C, lambda_g = min eig G, lambda_3 = max(2, lambda_mc)

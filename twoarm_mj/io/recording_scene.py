@@ -8,7 +8,7 @@ nothing for the 3-D view. The scene is sampled at ``SCENE_RATE`` (100 Hz, every 
 simulated time, plus the last row); the scalar series keep every step.
 
 The arrow ``/scene/force`` is the force the gripper applies to the object, +F (Eq. 13 and
-notes/control-laws.md), drawn at the grasp point at ``ARROW_SCALE`` metres per newton.
+docs/control-laws.md), drawn at the grasp point at ``ARROW_SCALE`` metres per newton.
 """
 
 from __future__ import annotations

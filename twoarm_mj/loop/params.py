@@ -105,12 +105,13 @@ class LoopParams:
         return (self.steps, self.period, tuple(self.q_start), tuple(self.q_goal), c.task.move_time, noise,
                 c.disturbance.model_dump_json(), bool(c.disturbance.leader or c.disturbance.follower))
 
-    def windows(self) -> Iterator[Window]:
-        """The run's inputs, WINDOW steps at a time from step 0 (a fresh, seeded stream per call)."""
+    def windows(self, size: int = WINDOW) -> Iterator[Window]:
+        """The run's inputs, ``size`` steps at a time from step 0 (a fresh, seeded stream per
+        call; the values do not depend on ``size``)."""
         cfg = self.cfg
         rng = np.random.default_rng(np.random.SeedSequence([cfg.sensing.seed, 101])) if self.sigma.any() else None
-        for k0 in range(0, self.steps, WINDOW):
-            times = np.round(np.arange(k0, min(k0 + WINDOW, self.steps)) * self.period, 12)  # k T, no float fuzz
+        for k0 in range(0, self.steps, size):
+            times = np.round(np.arange(k0, min(k0 + size, self.steps)) * self.period, 12)  # k T, no float fuzz
             q, qd, qdd = cubic(self.q_start, self.q_goal, cfg.task.move_time, times)
             noise = None if rng is None else rng.standard_normal((len(times), 3)) * self.sigma
             yield Window(k0, times, q, qd, qdd, disturbance_series(cfg.disturbance, "leader", times),

@@ -7,7 +7,7 @@ the compiler is what is missing). Both fill the same trace; they agree to about 
 column, not bit for bit, because C and numpy round sums differently.
 
 Ctrl-C (SIGINT) ends a run cleanly: the rows done so far are returned, marked interrupted (the
-compiled loop sees it between windows of 500 steps, about 5 ms).
+compiled loop sees it between windows of 4000 steps, about 40 ms).
 """
 
 from __future__ import annotations

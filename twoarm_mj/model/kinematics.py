@@ -3,7 +3,7 @@
 Used only off the hot loop (start/goal IK, initial follower displacement, desired pose of the
 whole reference trajectory at once); during a run MuJoCo supplies positions and Jacobians.
 
-Conventions (notes/control-laws.md): a pose is (x, y, phi) in the world's x-y plane.
+Conventions (docs/control-laws.md): a pose is (x, y, phi) in the world's x-y plane.
 - Leader (arm b): the object's centre, phi = yaw_b + sum(q_b) (the object continues link 3).
 - Grasp point: the object's far end, Le beyond the leader's tip, same phi.
 - Follower (arm a): its end point (tip of link 3); its end frame is turned 180 deg from link 3

@@ -11,6 +11,8 @@ from twoarm_mj.loop.native.build import fill, load, ptr
 
 __all__ = ["run_single", "window_inputs", "apply_inputs"]
 
+_WINDOW = 4000  # steps per C call: a few ms, so that Ctrl-C and progress are seen soon
+
 
 def window_inputs(win, disturbed: bool) -> tuple[list, tuple]:
     """A window's arrays (to be kept alive by the caller) and the pointers ``apply_inputs`` sets."""
@@ -35,7 +37,7 @@ def run_single(p, d, rows: np.ndarray, stop, fill_window, progress, every: int) 
     fill(r, p, cdata)
     disturbed = bool(p.cfg.disturbance.leader or p.cfg.disturbance.follower)
     m_ptr, d_ptr, r_ref = p.model._address, d._address, ctypes.byref(r)
-    for win in p.windows():
+    for win in p.windows(_WINDOW):
         fill_window(win)
         keep, pointers = window_inputs(win, disturbed)  # noqa: F841 - keep: alive for the C call
         apply_inputs(r, pointers)
