@@ -68,7 +68,7 @@ def sweep_batch(points: list[LoopParams], steps: int, threads: int) -> float:
     t0 = time.perf_counter()
     out = run_batch(points, nthread=threads, bands=bands)
     wall = time.perf_counter() - t0
-    assert all(r.done == steps and r.code == 0 for r in out)
+    assert all(r.res.done == steps and r.res.code == 0 for r in out)
     return wall / (steps * len(points))
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -118,10 +117,6 @@ def test_a_compiled_chunk_gives_the_reference_loops_rows_and_traces():
     assert tr_p.keys() == tr_n.keys()
     for key in tr_p:
         assert np.allclose(tr_p[key], tr_n[key], rtol=1e-9, atol=1e-12), key
-
-
-def test_run_h_is_generated_from_the_one_declaration():
-    assert (Path(layout.__file__).with_name("run.h")).read_text() == layout.header()
 
 
 @pytest.mark.parametrize("change", ["swap", "retype", "resize"])

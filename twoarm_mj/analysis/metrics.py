@@ -149,29 +149,29 @@ def make_summary(cfg: Config, *, steps: int, divergence, t_force, t_pos, max_for
     )
 
 
-def summarize_streamed(cfg: Config, res, wall_time: float) -> Summary:
+def summarize_streamed(cfg: Config, out, wall_time: float) -> Summary:
     """The summary of a run from its streamed aggregates (a compiled batch's
     :class:`~twoarm_mj.loop.native.NativeResults`); equal to :func:`summarize` of its trace."""
-    period, done = cfg.sim.period, res.done
+    r, period = out.res, cfg.sim.period
 
     def time_of(k: int) -> float:
         return float(np.round(k * period, 12))  # as the trace's time column
 
     divergence = None
-    if res.code:  # as the single run: MuJoCo's own account first, then the detector's
-        divergence = Divergence(time_of(done - 1), done - 1, res.warning or reason(res.code, res.value, cfg))
+    if r.code:  # as the single run: MuJoCo's own account first, then the detector's
+        divergence = Divergence(time_of(r.done - 1), r.done - 1, out.warning or reason(r.code, r.value, cfg))
 
     def settle(last: int) -> float | None:
-        return time_of(0) if last < 0 else None if last == done - 1 else time_of(last + 1)
+        return time_of(0) if last < 0 else None if last == r.done - 1 else time_of(last + 1)
 
     def finite(x: float) -> float:
         return float(x) if np.isfinite(x) else float("nan")
 
-    summary = make_summary(cfg, steps=done, divergence=divergence, t_force=settle(res.last_f),
-                           t_pos=settle(res.last_p), max_force=finite(res.max_f), final_force=res.final_f,
-                           max_tracking=finite(res.max_track), final_tracking=res.final_track,
-                           max_joint=finite(res.max_joint), wall_time=wall_time)
-    return dataclasses.replace(summary, saturated_steps=res.saturated, model_mismatch=model_mismatch(cfg),
+    summary = make_summary(cfg, steps=r.done, divergence=divergence, t_force=settle(r.last_f),
+                           t_pos=settle(r.last_p), max_force=finite(r.max_f), final_force=r.final_f,
+                           max_tracking=finite(r.max_track), final_tracking=r.final_track,
+                           max_joint=finite(r.max_joint), wall_time=wall_time)
+    return dataclasses.replace(summary, saturated_steps=r.saturated, model_mismatch=model_mismatch(cfg),
                                backend="native")
 
 

@@ -100,7 +100,7 @@ def _run_native(configs: list[Config], nthread: int, trace_every: int) -> tuple[
     wall = (time.perf_counter() - t0) / len(points)
     rows, traces = [], []
     for i, (cfg, res) in enumerate(zip(configs, results)):
-        rows.append(_row(cfg, summarize_streamed(cfg, res, wall), res.lambda_2))
+        rows.append(_row(cfg, summarize_streamed(cfg, res, wall), res.res.lambda_2))
         if res.kept is not None:
             k = res.kept[~np.isnan(res.kept[:, 0])]
             steps = k[:, 0].astype(np.int64)

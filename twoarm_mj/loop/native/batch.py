@@ -30,31 +30,13 @@ __all__ = ["NativeResults", "run_batch"]
 
 @dataclass(frozen=True)
 class NativeResults:
-    """One point's streamed results (the metrics of :mod:`twoarm_mj.analysis.metrics`).
+    """One point's results: ``res``, its ``tm_results`` as loop.c left them (done, code, value,
+    the streamed metrics of :func:`twoarm_mj.analysis.metrics.summarize_streamed`, lambda_2),
+    MuJoCo's ``warning`` that stopped it (text, or None), and its decimated rows ``kept``
+    (rows, 8: step, F, E, tracking error), or None."""
 
-    Attributes:
-        done: rows run.  code, value: divergence code (0: none) and its value.
-        warning: MuJoCo's warning that stopped it, as text, or None.
-        max_f, final_f: peak and last |F| [N].  last_f, last_p: last row outside the force and
-            position bands (-1: none).  max_track, final_track: object-centre tracking error [m].
-        max_joint: peak |E| [rad].  saturated: steps with a torque clipped.
-        lambda_2: the along-run ratio of Eq. 19 (NaN: not streamed).
-        kept: (rows, 8) decimated rows (step, F, E, tracking error), or None.
-    """
-
-    done: int
-    code: int
-    value: float
+    res: object
     warning: str | None
-    max_f: float
-    final_f: float
-    last_f: int
-    last_p: int
-    max_track: float
-    final_track: float
-    max_joint: float
-    saturated: int
-    lambda_2: float
     kept: np.ndarray | None
 
 
@@ -150,7 +132,4 @@ def run_batch(points: Sequence[LoopParams], *, nthread: int = 0, trace_every: in
         mujoco.set_mju_user_warning(None)
         lib.mjb_deleteBatch(b)
     del models_ref, cdatas
-    return [NativeResults(r.res.done, r.res.code, r.res.value, _warning_text(r), r.res.max_f, r.res.final_f,
-                          r.res.last_f, r.res.last_p, r.res.max_track, r.res.final_track, r.res.max_joint,
-                          r.res.saturated, r.res.lambda_2, kept[i])
-            for i, r in enumerate(runs)]
+    return [NativeResults(type(r.res).from_buffer_copy(r.res), _warning_text(r), kept[i]) for i, r in enumerate(runs)]

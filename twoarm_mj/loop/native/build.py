@@ -30,8 +30,7 @@ from twoarm_mj.loop.params import LoopParams
 __all__ = ["NativeUnavailable", "load", "fill", "ptr", "check_layout"]
 
 _HERE = Path(__file__).parent
-_SOURCES = (_HERE / "loop.c", _HERE / "step.c")
-_HEADERS = (_HERE / "step.h", _HERE / "run.h")
+_SOURCES = (_HERE / "loop.c", _HERE / "step.c", _HERE / "step.h")
 # no -ffast-math, and no fused multiply-adds: the same arithmetic as the Python loop's, on any CPU
 _FLAGS = ("-O2", "-std=c11", "-ffp-contract=off", "-fPIC", "-shared")
 
@@ -69,7 +68,7 @@ def _cache_dir() -> Path:
 def _build() -> Path:
     include, lib = _mujoco_files()
     cc = os.environ.get("CC", "cc")
-    source = b"".join(p.read_bytes() for p in (*_SOURCES, *_HEADERS))
+    source = b"".join(p.read_bytes() for p in _SOURCES) + layout.header().encode()
     stamp = f"{mujoco.__version__}|{lib}|{cc}|{' '.join(_FLAGS)}|{sys.platform}"
     key = hashlib.sha256(source + stamp.encode()).hexdigest()[:16]
     target = _cache_dir() / f"loop-{key}.so"
@@ -81,14 +80,17 @@ def _build() -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)
-    cmd = [cc, *_FLAGS, "-I", str(include), "-I", str(_HERE), *map(str, _SOURCES), "-o", tmp, str(lib),
-           f"-Wl,-rpath,{lib.parent}", "-lm"]
+    generated = tempfile.mkdtemp(dir=target.parent)  # run.h, written from layout.py
+    (Path(generated) / "run.h").write_text(layout.header())
+    cmd = [cc, *_FLAGS, "-I", str(include), "-I", generated, "-I", str(_HERE), *map(str, _SOURCES[:2]), "-o", tmp,
+           str(lib), f"-Wl,-rpath,{lib.parent}", "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise NativeUnavailable(f"building the native loop failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
         os.replace(tmp, target)  # atomic: concurrent builders (Dask workers) race harmlessly
     finally:
+        shutil.rmtree(generated, ignore_errors=True)
         if os.path.exists(tmp):
             os.unlink(tmp)
     return target
@@ -107,8 +109,8 @@ def check_layout(lib: ctypes.CDLL, expected: list[tuple[str, int, int, int]]) ->
         c_side = got[i] if i < n else None
         py_side = expected[i] if i < len(expected) else None
         if c_side != py_side:
-            raise NativeUnavailable(f"native loop layout mismatch at field {i}: loop.c has {c_side}, "
-                                    f"layout.py has {py_side} (name, offset, size, type); rebuild run.h")
+            raise NativeUnavailable(f"native loop layout mismatch at field {i}: the library has {c_side}, "
+                                    f"layout.py has {py_side} (name, offset, size, type)")
 
 
 _LIB: ctypes.CDLL | None = None
