@@ -1,12 +1,6 @@
-"""The PNG figures: written, of the expected size, not blank, divergence marked; and `view`."""
+"""The PNG figures: written, of the expected size, not blank, divergence marked (`view`: test_viewer.py)."""
 
 from __future__ import annotations
-
-import socket
-import subprocess
-import sys
-import time
-import urllib.request
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -16,9 +10,7 @@ from typer.testing import CliRunner
 from conftest import run_config
 from twoarm_mj import cli
 from twoarm_mj.io.figures import COMPARE_SIZE, DIVERGED_COLOUR, DPI, PAPER_FIGURES, SIZE, run_figure, save
-from twoarm_mj.analysis.evaluate import evaluate
 from twoarm_mj.analysis.metrics import summarize
-from twoarm_mj.io.recording import write_recording
 
 runner = CliRunner()
 
@@ -76,50 +68,3 @@ def test_figures_without_the_configs_folder_is_bad_input(tmp_path):
     res = runner.invoke(cli.app, ["figures", "--configs", str(tmp_path / "nowhere"), "--out", str(tmp_path / "f")])
     assert res.exit_code == 2 and "fig2_overdamped.yaml' does not exist" in res.stderr
     assert not (tmp_path / "f").exists()
-
-
-def test_view_without_a_display_says_so_in_one_line_and_offers_web(tmp_path, monkeypatch):
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr("sys.platform", "linux")
-    rrd = tmp_path / "recording.rrd"
-    rrd.write_bytes(b"")
-    res = runner.invoke(cli.app, ["view", str(tmp_path)])
-    assert res.exit_code == 1
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and "no display" in lines[0] and "--web" in lines[0]
-
-
-def test_view_of_something_that_is_not_a_recording_is_bad_input(tmp_path):
-    res = runner.invoke(cli.app, ["view", str(tmp_path)])
-    assert res.exit_code == 2 and "has no recording.rrd" in res.stderr
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def test_view_web_serves_the_recording_on_localhost_and_prints_the_address(tmp_path):
-    result = run_config("fig3_critical")
-    rrd = tmp_path / "recording.rrd"
-    write_recording(result, evaluate(result), rrd)
-    port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "twoarm_mj", "view", str(tmp_path), "--web", "--port", str(port)],
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert f"http://127.0.0.1:{port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{port + 1}%2Fproxy" in line
-        deadline = time.monotonic() + 20
-        while True:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as page:
-                    assert page.status == 200
-                    break
-            except OSError:
-                assert time.monotonic() < deadline, "the web viewer never answered"
-                time.sleep(0.2)
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)

@@ -115,3 +115,22 @@ def test_a_leftover_temporary_folder_not_written_by_twoarm_mj_is_not_deleted(tmp
     (stray / "keep.txt").write_text("mine")
     res = _run(root, tmp_path / "r")
     assert res.exit_code == 2 and (stray / "keep.txt").read_text() == "mine"
+
+
+def test_sweep_force_starts_afresh_in_its_own_folder_and_never_in_a_users(tmp_path, root):
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"), "set": ["sim.duration=0.02"],
+                                     "grid": {"follower.kd": [30, 60]}}))
+    out = tmp_path / "o"
+    assert runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(out)]).exit_code == 0
+    before = (out / "results.parquet").stat().st_mtime_ns
+    again = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(out), "--force"])
+    assert again.exit_code == 0 and "2 run in" in again.stdout
+    assert (out / "results.parquet").stat().st_mtime_ns != before
+    (out / "mine.txt").write_text("keep")
+    refused = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(out), "--force"])
+    assert refused.exit_code == 2 and "mine.txt" in refused.stderr and (out / "results.parquet").exists()
+    home = _fake_home(tmp_path)
+    before_home = _snapshot(home)
+    assert runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(home), "--force"]).exit_code == 2
+    assert _snapshot(home) == before_home

@@ -25,8 +25,8 @@ import numpy as np
 from twoarm_mj.model.disturbance import Kind
 from twoarm_mj.analysis.error_system import ErrorSystem
 
-__all__ = ["GainConstants", "gain_constants", "lyapunov", "estimate_lambda_2", "Stability", "assess",
-           "NOISE_FLOOR", "TAIL"]
+__all__ = ["GainConstants", "gain_constants", "lyapunov", "estimate_lambda_2", "Along", "Stability", "assess",
+           "conclude", "NOISE_FLOOR", "TAIL"]
 
 NOISE_FLOOR = 1e-6  # rows with ||X|| + ||Y|| below this fraction of its peak are left out of lambda_2
 TAIL = 0.2  # "ultimately": the last 20 % of the run
@@ -77,11 +77,44 @@ def estimate_lambda_2(es: ErrorSystem) -> float:
     Rows where ||X|| + ||Y|| is below NOISE_FLOOR of its peak are left out: there both sides are
     rounding noise and their ratio says nothing about the coupling.
     """
-    scale = np.linalg.norm(es.X, axis=1) + np.linalg.norm(es.Y, axis=1)
-    keep = scale > NOISE_FLOOR * scale.max()
-    if not keep.any():
-        return 0.0
-    return float((np.linalg.norm(es.Q - es.Q0, axis=1)[keep] / scale[keep]).max())
+    acc = Along(peak=float((np.linalg.norm(es.X, axis=1) + np.linalg.norm(es.Y, axis=1)).max(initial=0.0)))
+    acc.add(es, 0, len(es.time), es.time[1] - es.time[0] if len(es.time) > 1 else 0.0)
+    return acc.lambda_2
+
+
+class Along:
+    """What the test needs of a run, accumulated chunk by chunk of its error system: the
+    along-run lambda_2, the energy and peak of ||Q(t,0,0)||, and V, ||z|| at the start, the end
+    and over the last TAIL of the run.
+
+    Args:
+        peak: the run's largest ||X|| + ||Y|| (for the noise floor of lambda_2).
+    """
+
+    def __init__(self, peak: float):
+        self.peak, self.lambda_2 = peak, 0.0
+        self.q0_max = self.q0_energy = 0.0
+        self.z_initial = self.V_initial = self.z_final = self.V_final = float("nan")
+        self.z_tail_max = 0.0
+
+    def add(self, es: ErrorSystem, k0: int, n: int, timestep: float) -> tuple[np.ndarray, np.ndarray]:
+        """Take the chunk of rows k0.. of a run of n rows; returns its V and ||z|| (rows,)."""
+        scale = np.linalg.norm(es.X, axis=1) + np.linalg.norm(es.Y, axis=1)
+        keep = scale > NOISE_FLOOR * self.peak
+        if keep.any():
+            ratio = np.linalg.norm(es.Q - es.Q0, axis=1)[keep] / scale[keep]
+            self.lambda_2 = max(self.lambda_2, float(ratio.max()))
+        q0 = np.linalg.norm(es.Q0, axis=1)
+        self.q0_max = max(self.q0_max, float(q0.max(initial=0.0)))
+        self.q0_energy += float(np.sum(q0**2) * timestep)
+        V, z = lyapunov(es.X, es.Y, es.C, es.G)
+        if k0 == 0 and len(z):
+            self.z_initial, self.V_initial = float(z[0]), float(V[0])
+        if len(z):
+            self.z_final, self.V_final = float(z[-1]), float(V[-1])
+        tail = z[max(0, int((1 - TAIL) * n) - k0 if n > 1 else 0):]
+        self.z_tail_max = max(self.z_tail_max, float(tail.max(initial=0.0)))
+        return V, z
 
 
 @dataclass(frozen=True)
@@ -117,15 +150,17 @@ class Stability:
 
 
 def assess(es: ErrorSystem, kind: Kind, verdict: str, timestep: float) -> Stability:
-    """Apply Theorems 1 and 2 to a reconstructed run and compare with what it did."""
-    k = gain_constants(es.C, es.G)
-    lam2 = estimate_lambda_2(es)
+    """Apply Theorems 1 and 2 to a whole reconstructed run and compare with what it did."""
+    acc = Along(peak=float((np.linalg.norm(es.X, axis=1) + np.linalg.norm(es.Y, axis=1)).max(initial=0.0)))
+    acc.add(es, 0, len(es.time), timestep)
+    return conclude(gain_constants(es.C, es.G), acc, kind, verdict)
+
+
+def conclude(k: GainConstants, acc: Along, kind: Kind, verdict: str) -> Stability:
+    """The test (lambda_2 against Lambda_2), the theorem's prediction, and whether the run kept it."""
+    lam2 = acc.lambda_2
     holds = lam2 < k.Lambda_2
-    q0 = np.linalg.norm(es.Q0, axis=1)
-    q0_max, q0_energy = float(q0.max()), float(np.sum(q0**2) * timestep)
     theorem = 2 if kind is Kind.PERSISTENT else 1
-    V, z = lyapunov(es.X, es.Y, es.C, es.G)
-    tail = z[int((1 - TAIL) * len(z)):] if len(z) > 1 else z
     lam5 = 0.5 * min(k.lambda_c * k.lambda_g - 2 * lam2 * k.lambda_3, k.lambda_c - 2 * lam2 * k.lambda_3)
     bound, agrees = None, None
     if not holds:
@@ -136,15 +171,15 @@ def assess(es: ErrorSystem, kind: Kind, verdict: str, timestep: float) -> Stabil
         predicted = "X, Y -> 0 (Theorem 1)"
         agrees = verdict == "converged"
     else:
-        r = k.lambda_3 * q0_max / (math.sqrt(2) * lam5)
+        r = k.lambda_3 * acc.q0_max / (math.sqrt(2) * lam5)
         bound = math.sqrt(k.alpha_2 / k.alpha_1) * r
         predicted = f"ultimately ||z|| <= {bound:.4g} (Theorem 2)"
-        agrees = verdict != "diverged" and float(tail.max()) <= bound
+        agrees = verdict != "diverged" and acc.z_tail_max <= bound
     return Stability(
         lambda_c=k.lambda_c, lambda_mc=k.lambda_mc, lambda_g=k.lambda_g, lambda_3=k.lambda_3,
         Lambda_2=k.Lambda_2, lambda_2=lam2, condition_holds=bool(holds), disturbance=kind.value,
-        q0_energy=q0_energy, q0_max=q0_max, theorem=theorem, predicted=predicted, ultimate_bound=bound,
+        q0_energy=acc.q0_energy, q0_max=acc.q0_max, theorem=theorem, predicted=predicted, ultimate_bound=bound,
         alpha_1=k.alpha_1, alpha_2=k.alpha_2, lambda_5=lam5 if holds else None, observed=verdict,
-        z_initial=float(z[0]), z_final=float(z[-1]), z_tail_max=float(tail.max()),
-        V_initial=float(V[0]), V_final=float(V[-1]), agrees=agrees,
+        z_initial=acc.z_initial, z_final=acc.z_final, z_tail_max=acc.z_tail_max,
+        V_initial=acc.V_initial, V_final=acc.V_final, agrees=agrees,
     )

@@ -20,6 +20,7 @@ import numpy as np
 from twoarm_mj.model.config import Config
 from twoarm_mj.loop.divergence import Divergence, reason
 from twoarm_mj.loop.result import RunResult
+from twoarm_mj.loop.trace import col
 
 __all__ = ["Verdict", "Summary", "summarize", "summarize_streamed", "make_summary", "force_band", "settling_time",
            "FORCE_BAND_FRACTION", "POSITION_BAND"]
@@ -81,26 +82,49 @@ def force_band(cfg: Config) -> float:
 
 
 def summarize(result: RunResult) -> Summary:
-    """Summary of a finished or stopped run."""
+    """Summary of a finished or stopped run, from its trace, a chunk at a time."""
     cfg, tr = result.config, result.trace
-    times = tr["time"]
     band = force_band(cfg)
-    force = np.linalg.norm(tr["force"], axis=1)
-    pos_err = np.linalg.norm(tr["leader_pose"][:, :2] - tr["leader_pose_des"][:, :2], axis=1)
-    summary = make_summary(
-        cfg, steps=len(tr), divergence=result.divergence,
-        t_force=settling_time(force, band, times), t_pos=settling_time(pos_err, POSITION_BAND, times),
-        max_force=_finite_max(force), final_force=float(force[-1]),
-        max_tracking=_finite_max(pos_err), final_tracking=float(pos_err[-1]),
-        max_joint=_finite_max(np.abs(tr["error"]).max(axis=1)), wall_time=result.wall_time)
-    saturated = int(np.count_nonzero((tr["sat_leader"] > 0) | (tr["sat_follower"] > 0)))
-    changes: dict = {"saturated_steps": saturated, "model_mismatch": model_mismatch(cfg), "backend": result.backend}
+    last_f = last_p = -1
+    max_f = max_p = max_j = final_f = final_p = float("nan")
+    saturated = 0
+    for k0, rows in tr.chunks():
+        f = np.linalg.norm(rows[:, col["force"]], axis=1)
+        p = np.linalg.norm(rows[:, col["leader_pose"]][:, :2] - rows[:, col["leader_pose_des"]][:, :2], axis=1)
+        j = np.abs(rows[:, col["error"]]).max(axis=1)
+        for outside, last in ((np.flatnonzero(~(f <= band)), "f"), (np.flatnonzero(~(p <= POSITION_BAND)), "p")):
+            if outside.size:  # NaN counts as outside
+                last_f, last_p = (k0 + outside[-1], last_p) if last == "f" else (last_f, k0 + outside[-1])
+        max_f, max_p, max_j = (np.fmax(m, _finite_max(x)) for m, x in ((max_f, f), (max_p, p), (max_j, j)))
+        final_f, final_p = float(f[-1]), float(p[-1])
+        saturated += int(np.count_nonzero((rows[:, col["sat_leader"]] > 0) | (rows[:, col["sat_follower"]] > 0)))
+    summary = _from_aggregates(cfg, len(tr), result.divergence, last_f, last_p, float(max_f), final_f, float(max_p),
+                               final_p, float(max_j), saturated, result.wall_time, result.backend)
     if result.interrupted:
-        t = float(times[-1]) if len(times) else 0.0
-        changes.update(verdict=Verdict.INTERRUPTED.value,
-                       reason=f"interrupted (SIGINT) at t = {t:.4g} s after {len(tr)} of "
-                              f"{int(round(cfg.sim.duration / cfg.sim.period))} steps")
-    return dataclasses.replace(summary, **changes)
+        t = _time_of(len(tr) - 1, cfg.sim.period) if len(tr) else 0.0
+        summary = dataclasses.replace(summary, verdict=Verdict.INTERRUPTED.value,
+                                      reason=f"interrupted (SIGINT) at t = {t:.4g} s after {len(tr)} of "
+                                             f"{int(round(cfg.sim.duration / cfg.sim.period))} steps")
+    return summary
+
+
+def _time_of(k: int, period: float) -> float:
+    return float(np.round(k * period, 12))  # as the trace's time column
+
+
+def _from_aggregates(cfg: Config, done: int, divergence, last_f: int, last_p: int, max_f: float, final_f: float,
+                     max_track: float, final_track: float, max_joint: float, saturated: int, wall_time: float,
+                     backend: str | None) -> Summary:
+    """The summary from a run's aggregates: the trace's (:func:`summarize`) or loop.c's streamed ones."""
+
+    def settle(last: int) -> float | None:  # the first time after which the values stay in their band
+        return _time_of(0, cfg.sim.period) if last < 0 else None if last == done - 1 else \
+            _time_of(last + 1, cfg.sim.period)
+
+    summary = make_summary(cfg, steps=done, divergence=divergence, t_force=settle(last_f), t_pos=settle(last_p),
+                           max_force=max_f, final_force=final_f, max_tracking=max_track, final_tracking=final_track,
+                           max_joint=max_joint, wall_time=wall_time)
+    return dataclasses.replace(summary, saturated_steps=saturated, model_mismatch=model_mismatch(cfg), backend=backend)
 
 
 def model_mismatch(cfg: Config) -> dict | None:
@@ -150,29 +174,16 @@ def make_summary(cfg: Config, *, steps: int, divergence, t_force, t_pos, max_for
 
 
 def summarize_streamed(cfg: Config, out, wall_time: float) -> Summary:
-    """The summary of a run from its streamed aggregates (a compiled batch's
+    """The summary of a run from loop.c's streamed aggregates (a compiled batch's
     :class:`~twoarm_mj.loop.native.NativeResults`); equal to :func:`summarize` of its trace."""
-    r, period = out.res, cfg.sim.period
-
-    def time_of(k: int) -> float:
-        return float(np.round(k * period, 12))  # as the trace's time column
-
+    r = out.res
     divergence = None
     if r.code:  # as the single run: MuJoCo's own account first, then the detector's
-        divergence = Divergence(time_of(r.done - 1), r.done - 1, out.warning or reason(r.code, r.value, cfg))
-
-    def settle(last: int) -> float | None:
-        return time_of(0) if last < 0 else None if last == r.done - 1 else time_of(last + 1)
-
-    def finite(x: float) -> float:
-        return float(x) if np.isfinite(x) else float("nan")
-
-    summary = make_summary(cfg, steps=r.done, divergence=divergence, t_force=settle(r.last_f),
-                           t_pos=settle(r.last_p), max_force=finite(r.max_f), final_force=r.final_f,
-                           max_tracking=finite(r.max_track), final_tracking=r.final_track,
-                           max_joint=finite(r.max_joint), wall_time=wall_time)
-    return dataclasses.replace(summary, saturated_steps=r.saturated, model_mismatch=model_mismatch(cfg),
-                               backend="native")
+        divergence = Divergence(_time_of(r.done - 1, cfg.sim.period), r.done - 1,
+                                out.warning or reason(r.code, r.value, cfg))
+    finite = lambda x: float(x) if np.isfinite(x) else float("nan")  # noqa: E731
+    return _from_aggregates(cfg, r.done, divergence, r.last_f, r.last_p, finite(r.max_f), r.final_f,
+                            finite(r.max_track), r.final_track, finite(r.max_joint), r.saturated, wall_time, "native")
 
 
 def _finite_max(x: np.ndarray) -> float:

@@ -6,7 +6,8 @@ float seconds) and ``step``. The file is written under a temporary name and rena
 the stream is flushed and disconnected, which writes the footer, so a killed run never leaves
 a truncated ``recording.rrd``.
 
-Entities (every step): ``force/F`` (F_x, F_y, F_phi) and ``force/dF``; ``error/E`` and
+Entities (every step; a run longer than ``MAX_SAMPLES`` rows keeps every n-th, evenly, see
+:func:`twoarm_mj.analysis.evaluate.sample_rows`): ``force/F`` (F_x, F_y, F_phi) and ``force/dF``; ``error/E`` and
 ``error/dE`` (joints 1-3); ``leader/pose`` and ``leader/pose_des`` (x, y, phi); ``torque/leader``
 and ``torque/follower``; ``stability/V`` and ``stability/z`` (||z|| and the ultimate bound of
 Theorem 2 where it applies). Events: ``force/verdict`` marks |F| at the end of the run (or where it
@@ -121,13 +122,14 @@ def write_recording(result: RunResult, evaluation: Evaluation, path: str | Path)
             return [rr.TimeColumn("sim_time", duration=times[rows].astype("timedelta64[ns]")),
                     rr.TimeColumn("step", sequence=np.asarray(rows, dtype=np.int64))]
 
-        everything = indexes_for(np.arange(len(tr)))
+        keep = evaluation.rows  # every row, or evenly decimated for a long run
+        everything = indexes_for(keep)
         for entity, (group, _, _) in SERIES.items():
             if entity in _ONLY_IF_USED and not _ONLY_IF_USED[entity](tr):
                 continue
             rec.log(entity, _series_style(entity), static=True)
             rec.send_columns(entity, indexes=everything,
-                             columns=rr.Scalars.columns(scalars=np.ascontiguousarray(tr[group])))
+                             columns=rr.Scalars.columns(scalars=np.ascontiguousarray(tr[group][keep])))
         _log_verdict(rec, summary, tr, times)
         _log_stability(rec, evaluation, everything)
         log_scene(rec, result, indexes_for)

@@ -23,12 +23,14 @@ from twoarm_mj.model.scene import SceneIndex, build_model
 __all__ = ["SCENE_RATE", "ARROW_SCALE", "scene_rows", "log_scene"]
 
 SCENE_RATE = 100.0  # [Hz]
+MAX_SCENE_SAMPLES = 10_000  # 100 s at SCENE_RATE
 ARROW_SCALE = 0.01  # [m/N]
 
 
 def scene_rows(steps: int, timestep: float) -> np.ndarray:
-    """Row indices sampled for the 3-D scene: every 1/SCENE_RATE seconds, and the last row."""
-    every = max(1, int(round(1.0 / (SCENE_RATE * timestep))))
+    """Row indices sampled for the 3-D scene: every 1/SCENE_RATE seconds (or, in a run longer
+    than MAX_SCENE_SAMPLES of those, MAX_SCENE_SAMPLES evenly), and the last row."""
+    every = max(1, int(round(1.0 / (SCENE_RATE * timestep))), -(-steps // MAX_SCENE_SAMPLES))
     rows = np.arange(0, steps, every)
     return rows if rows[-1] == steps - 1 else np.append(rows, steps - 1)
 
@@ -102,7 +104,7 @@ def log_scene(rec: rr.RecordingStream, result: RunResult, indexes_for) -> None:
     rec.log("scene/spring", rr.LineStrips3D.from_fields(colors=[[40, 180, 80]], radii=[0.006]), static=True)
     rec.send_columns("scene/spring", indexes=index,
                      columns=rr.LineStrips3D.columns(strips=np.stack([tip, grasp], axis=1)).partition([1] * n))
-    desired = np.zeros((len(tr), 3))
-    desired[:, :2] = tr["leader_pose_des"][:, :2]
-    rec.log("scene/desired_path", rr.LineStrips3D([desired[::10]], colors=[[120, 120, 120]], radii=[0.004]),
+    desired = np.zeros((n, 3))
+    desired[:, :2] = tr["leader_pose_des"][rows, :2]
+    rec.log("scene/desired_path", rr.LineStrips3D([desired], colors=[[120, 120, 120]], radii=[0.004]),
             static=True)

@@ -1,7 +1,12 @@
 """The run folder: ``trace.parquet``, ``summary.json``, ``config.yaml``, ``recording.rrd``.
 
-Everything is written into a hidden sibling folder first and moved into place when complete,
-so a failure or a kill mid-write never leaves a half-written run folder under the real name.
+A :class:`RunFolder` is opened before a run: it refuses a target it may not write (a file, a
+symbolic link, a folder twoarm-mj did not write, '.', an unwritable parent, too little disk
+space for the run), takes the target's lock for the whole command, resolves what killed writers
+left beside it, and makes a hidden temporary folder into which the run's trace streams as the
+run goes. :meth:`RunFolder.finish` writes the rest there and swaps it into place in one atomic
+step, so a failure, a kill or a Ctrl-C never leaves a half-written run folder under the real
+name, and never leaves neither the old nor the new one.
 """
 
 from __future__ import annotations
@@ -11,22 +16,29 @@ import json
 import math
 import os
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from twoarm_mj.analysis.evaluate import MAX_SAMPLES, evaluate
+from twoarm_mj.analysis.metrics import Summary
+from twoarm_mj.errors import ConfigError
+from twoarm_mj.io.ownership import check_replaceable, read_marker, write_marker
+from twoarm_mj.io.safety import check_writable_target, clean_leftovers, locked, swap_into_place
+from twoarm_mj.loop import RunResult, Simulation
+from twoarm_mj.loop.trace import Trace, TraceWriter
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.loading import load_config
-from twoarm_mj.errors import ConfigError
-from twoarm_mj.analysis.evaluate import evaluate
-from twoarm_mj.analysis.metrics import Summary
-from twoarm_mj.io.ownership import check_replaceable, read_marker, write_marker
-from twoarm_mj.io.recording import write_recording
-from twoarm_mj.loop import RunResult, simulate
-from twoarm_mj.loop.trace import Trace
 
-__all__ = ["write_run", "read_run", "StoredRun", "run_or_reuse", "check_target", "run_folder", "FILES"]
+__all__ = ["RunFolder", "write_run", "read_run", "StoredRun", "run_or_reuse", "check_target", "run_folder",
+           "FILES", "BYTES_PER_ROW"]
 
 FILES = ("trace.parquet", "summary.json", "config.yaml", "recording.rrd")
+BYTES_PER_ROW = 420  # trace.parquet per control step (49 float64 columns and the step); a recorded row is about as much
+
+
+def _say(text: str) -> None:
+    print(text, file=sys.stderr)
 
 
 def _json_safe(value):
@@ -37,55 +49,108 @@ def _json_safe(value):
     return value
 
 
-def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plot: bool = False,
-              force: bool = True) -> Summary:
-    """Write the run folder ``out``; an older one is replaced only once the new one is complete.
+def check_target(out: Path, *, force: bool) -> None:
+    """Refuse a run folder target that writing there would lose (see :mod:`twoarm_mj.io.ownership`):
+    an existing run folder of twoarm-mj is replaced only with ``force``, anything else never."""
+    check_replaceable(Path(out), "run", force=force)
+
+
+class RunFolder:
+    """The run folder ``out`` being written (a context manager; see the module docstring).
 
     Args:
-        recording: write ``recording.rrd``.
-        plot: write ``plot.png``, the run in the paper's figure layout.
-        force: replace an existing ``out``; without it an existing ``out`` is an error.
+        force: replace a run folder twoarm-mj wrote there before.
+        recording, plot: also write ``recording.rrd``, ``plot.png``.
+        steps: the run's control steps, to check the disk space it needs before it starts.
     """
-    out = Path(out)
-    check_target(out, force=force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    if tmp.exists() or tmp.is_symlink():  # left by a killed process of the same pid
-        if tmp.is_symlink() or read_marker(tmp) is None:
-            raise ConfigError([f"--out: '{tmp}' is in the way and was not written by twoarm-mj; move it"])
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    try:
-        files = [*FILES[:3], *(["recording.rrd"] if recording else []), *(["plot.png"] if plot else [])]
-        write_marker(tmp, "run", files)
+
+    def __init__(self, out: str | Path, *, force: bool, recording: bool = True, plot: bool = False,
+                 steps: int | None = None, say=_say):
+        self.out, self.force, self.recording, self.plot, self.steps, self.say = Path(out), force, recording, plot, \
+            steps, say
+        self.tmp: Path | None = None
+        self._lock = None
+
+    def __enter__(self) -> "RunFolder":
+        check_writable_target(self.out)
+        self.tmp = self.out.with_name(f".{self.out.name}.{os.getpid()}.tmp")
+        check_target(self.out, force=self.force)  # before the lock: a plain refusal needs no lock
+        self._lock = locked(self.out)
+        self._lock.__enter__()
+        try:
+            clean_leftovers(self.out, "run", self.say)
+            check_target(self.out, force=self.force)
+            if self.steps is not None:
+                self._check_space()
+            if self.tmp.exists() or self.tmp.is_symlink():
+                raise ConfigError([f"--out: '{self.tmp}' is in the way and was not written by twoarm-mj; move it"])
+            self.tmp.mkdir()
+            files = [*FILES[:3], *(["recording.rrd"] if self.recording else []), *(["plot.png"] if self.plot else [])]
+            write_marker(self.tmp, "run", files)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def _check_space(self) -> None:
+        rows = self.steps * (1 + (min(self.steps, MAX_SAMPLES) / self.steps if self.recording else 0))
+        need = int(rows * BYTES_PER_ROW) + 20 * 2**20
+        free = shutil.disk_usage(self.out.parent).free
+        if need > free:
+            raise ConfigError([f"--out: the run's {self.steps} control steps need about {need / 2**30:.3g} GiB in "
+                               f"'{self.out.parent}', which has {free / 2**30:.3g} GiB free; shorten sim.duration, "
+                               "lengthen sim.control_period, or choose another --out"])
+
+    def trace_writer(self) -> TraceWriter:
+        """Where the run streams its rows: the temporary folder's trace.parquet."""
+        return TraceWriter(self.tmp / "trace.parquet")
+
+    def finish(self, result: RunResult) -> Summary:
+        """Write the run's files and swap the folder into place; returns the summary."""
+        tmp = self.tmp
         evaluation = evaluate(result)
         summary = evaluation.summary
-        result.trace.write_parquet(tmp / "trace.parquet")
+        if result.trace.path is None or result.trace.path.resolve() != (tmp / "trace.parquet").resolve():
+            result.trace.write_parquet(tmp / "trace.parquet")
         (tmp / "summary.json").write_text(json.dumps(_json_safe(summary.to_dict()), indent=2, allow_nan=False) + "\n")
         (tmp / "config.yaml").write_text(result.config.to_yaml())
-        if recording:
+        if self.recording:
+            from twoarm_mj.io.recording import write_recording  # rerun only when asked
+
             write_recording(result, evaluation, tmp / "recording.rrd")
-        if plot:
+        if self.plot:
             from twoarm_mj.io.figures import run_figure, save  # matplotlib only when asked
 
-            save(run_figure(result.trace, summary, result.config, title=out.name), tmp / "plot.png")
-        old = None
-        if out.exists():
-            check_target(out, force=force)  # again: the folder may have changed while we ran
-            old = out.with_name(f".{out.name}.{os.getpid()}.old")
-            os.replace(out, old)
-        os.replace(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)  # verified above: only what twoarm-mj wrote
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return summary
+            save(run_figure(result.trace, summary, result.config, title=self.out.name), tmp / "plot.png")
+        check_target(self.out, force=self.force)  # again: the folder may have changed while we ran
+        old = self.out.with_name(f".{self.out.name}.{os.getpid()}.old")
+        swap_into_place(tmp, self.out, old)
+        if old.exists():
+            shutil.rmtree(old, ignore_errors=True)  # checked above: only what twoarm-mj wrote
+        return summary
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if self.tmp is not None and self.tmp.is_dir() and not self.tmp.is_symlink() and \
+                    read_marker(self.tmp) is not None:
+                shutil.rmtree(self.tmp, ignore_errors=True)  # not finished: the old folder stays
+        finally:
+            if self._lock is not None:
+                self._lock.__exit__(None, None, None)
+                self._lock = None
+
+
+def write_run(result: RunResult, out: str | Path, *, recording: bool = True, plot: bool = False,
+              force: bool = True) -> Summary:
+    """Write the run folder ``out`` of a finished ``result``; an older one is replaced only once
+    the new one is complete (and only with ``force``)."""
+    with RunFolder(out, force=force, recording=recording, plot=plot) as folder:
+        return folder.finish(result)
 
 
 @dataclass(frozen=True)
 class StoredRun:
-    """A run read back from its folder."""
+    """A run read back from its folder (its trace read lazily, a column or a chunk at a time)."""
 
     path: Path
     config: Config
@@ -94,14 +159,14 @@ class StoredRun:
 
 
 def read_run(path: str | Path) -> StoredRun:
-    """Read a run folder written by :func:`write_run`."""
+    """Read a run folder written by :class:`RunFolder`."""
     path = Path(path)
     try:
         summary = Summary(**json.loads((path / "summary.json").read_text()))
         return StoredRun(path, load_config(path / "config.yaml"), Trace.read_parquet(path / "trace.parquet"), summary)
     except ConfigError:
         raise
-    except (OSError, ValueError, TypeError) as exc:  # missing files, another version's columns
+    except (OSError, ValueError, TypeError, KeyError) as exc:  # missing files, another version's columns
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError([f"run folder '{path}' cannot be read ({first}); run its config again"]) from None
 
@@ -114,13 +179,8 @@ def run_folder(runs: Path, config: Path, sets: list[str] | tuple[str, ...] = ())
     return runs / f"{config.stem}-{hashlib.sha256(chr(10).join(sets).encode()).hexdigest()[:8]}"
 
 
-def check_target(out: Path, *, force: bool) -> None:
-    """Refuse a run folder target that writing there would lose (see :mod:`twoarm_mj.io.ownership`):
-    an existing run folder of twoarm-mj is replaced only with ``force``, anything else never."""
-    check_replaceable(Path(out), "run", force=force)
-
-
-def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force: bool = False) -> tuple[StoredRun, bool]:
+def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force: bool = False,
+                 stop_requested=None) -> tuple[StoredRun, bool]:
     """The run folder ``out`` of ``cfg``: reused if it holds exactly this config, else simulated.
 
     A folder that holds another run is replaced only with ``force``.
@@ -131,7 +191,8 @@ def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force:
     out = Path(out)
     try:
         stored = read_run(out)
-        if stored.config == cfg and (not recording or (out / "recording.rrd").is_file()):
+        if stored.config == cfg and stored.summary.verdict != "interrupted" and \
+                (not recording or (out / "recording.rrd").is_file()):
             return stored, True
     except ConfigError:
         pass  # missing, partial or from another version: simulate afresh
@@ -141,5 +202,7 @@ def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force:
         if force or read_marker(out) is None:
             raise
         raise ConfigError([f"'{out}' holds another run than this config's; pass --force to replace it"]) from exc
-    write_run(simulate(cfg), out, recording=recording, force=force)
+    sim = Simulation(cfg)
+    with RunFolder(out, force=force, recording=recording, steps=sim.steps) as folder:
+        folder.finish(sim.run(writer=folder.trace_writer(), stop_requested=stop_requested))
     return read_run(out), False

@@ -35,7 +35,7 @@ from twoarm_mj.loop.sensing import ForceSensor, clip
 from twoarm_mj.loop.terms import Terms
 from twoarm_mj.loop.trace import col
 
-__all__ = ["run_reference", "LawError"]
+__all__ = ["ReferenceLoop", "LawError"]
 
 _NAN3 = np.full(3, np.nan)
 
@@ -62,74 +62,78 @@ def _torque(law, step: Step, arm: str, ref: str) -> np.ndarray:
     return tau
 
 
-def run_reference(p: LoopParams, d: mujoco.MjData, rows: np.ndarray, stop, fill_window, progress, every: int):
-    """Run ``p`` from ``d``'s state into ``rows``; ``stop`` gets done, code and value.
+class ReferenceLoop:
+    """The reference loop on ``p`` from ``d``'s state, run a window of inputs at a time."""
 
-    ``fill_window(window)`` writes the columns a window's inputs decide (desired pose,
-    disturbances) before its steps run.
-    """
-    cfg, m, ix = p.cfg, p.model, p.index
-    plant = ctl = Terms(m, d, ix, p.kpp, p.rest_phi, p.yaw_b)
-    cd = None
-    if p.controller_model is not None:
-        cd = p.initial_data(p.controller_model)
-        ctl = Terms(p.controller_model, cd, ix, p.controller_kpp, p.controller_rest_phi, p.yaw_b)
-    leader, follower = make_laws(cfg)
-    for law in (leader, follower):
-        if callable(reset := getattr(law, "reset", None)):
-            reset(RunInfo(cfg, p.period, p.steps))
-    step = Step(ctl.solve_leader, ctl.solve_follower)
-    step.period, step.kpp = p.period, p.controller_kpp
-    step.q_b, step.qd_b, step.q_a, step.qd_a = plant.q_b, plant.qd_b, plant.q_a, plant.qd_a
-    for name in ("H_b", "C_b", "J_g", "J_g_dot", "H_a", "C_a", "J_a", "J_a_dot"):
-        setattr(step, name, getattr(ctl, name))
-    sensor = ForceSensor(p.bias, p.alpha)
-    c = {g: col[g] for g in ("time", "force", "force_dot", "error", "error_dot", "leader_pose", "tau_leader",
-                             "tau_follower", "leader_q", "leader_qd", "follower_q", "follower_qd", "force_meas")}
-    c_det, c_sb, c_sa = col["follower_det"].start, col["sat_leader"].start, col["sat_follower"].start
-    det0, before = None, warning_counts(d)
-    limited = bool(np.isfinite(p.limit_b).any() or np.isfinite(p.limit_a).any())
-    for win in p.windows():
-        fill_window(win)
+    window = 500  # control steps per call of run_window
+
+    def __init__(self, p: LoopParams, d: mujoco.MjData):
+        cfg = p.cfg
+        self.p, self.d = p, d
+        self.plant = self.ctl = Terms(p.model, d, p.index, p.kpp, p.rest_phi, p.yaw_b)
+        self.cd = None
+        if p.controller_model is not None:
+            self.cd = p.initial_data(p.controller_model)
+            self.ctl = Terms(p.controller_model, self.cd, p.index, p.controller_kpp, p.controller_rest_phi, p.yaw_b)
+        self.leader, self.follower = make_laws(cfg)
+        for law in (self.leader, self.follower):
+            if callable(reset := getattr(law, "reset", None)):
+                reset(RunInfo(cfg, p.period, p.steps))
+        self.step = step = Step(self.ctl.solve_leader, self.ctl.solve_follower)
+        step.period, step.kpp = p.period, p.controller_kpp
+        step.q_b, step.qd_b, step.q_a, step.qd_a = self.plant.q_b, self.plant.qd_b, self.plant.q_a, self.plant.qd_a
+        for name in ("H_b", "C_b", "J_g", "J_g_dot", "H_a", "C_a", "J_a", "J_a_dot"):
+            setattr(step, name, getattr(self.ctl, name))
+        self.sensor = ForceSensor(p.bias, p.alpha)
+        self.limited = bool(np.isfinite(p.limit_b).any() or np.isfinite(p.limit_a).any())
+        self.det0, self.before = None, warning_counts(d)
+
+    def run_window(self, win, rows: np.ndarray, stop) -> bool:
+        """Run the window's steps into ``rows`` (row j is step win.k0 + j); True if the run stopped."""
+        p, d, m, ix, cfg = self.p, self.d, self.p.model, self.p.index, self.p.cfg
+        plant, ctl, step = self.plant, self.ctl, self.step
+        c = _COLUMNS
         for j, t in enumerate(win.times):
             k = win.k0 + j
             mujoco.mj_fwdPosition(m, d)
             mujoco.mj_fwdVelocity(m, d)
             plant.update()
-            if cd is not None:  # the controllers' model at the measured state
-                cd.qpos[:], cd.qvel[:] = d.qpos, d.qvel
-                mujoco.mj_fwdPosition(p.controller_model, cd)
-                mujoco.mj_fwdVelocity(p.controller_model, cd)
+            if self.cd is not None:  # the controllers' model at the measured state
+                self.cd.qpos[:], self.cd.qvel[:] = d.qpos, d.qvel
+                mujoco.mj_fwdPosition(p.controller_model, self.cd)
+                mujoco.mj_fwdVelocity(p.controller_model, self.cd)
                 ctl.update()
-            step.F, step.F_dot = sensor.read(plant.F, ctl.F_dot, None if win.noise is None else win.noise[j])
+            step.F, step.F_dot = self.sensor.read(plant.F, ctl.F_dot, None if win.noise is None else win.noise[j])
             step.k, step.t = k, t
             step.q_des, step.qd_des, step.qdd_des = win.q_des[j], win.qd_des[j], win.qdd_des[j]
             step.E, step.E_dot = plant.q_b - step.q_des, plant.qd_b - step.qd_des
             step.tau_leader = _NAN3
-            step.tau_leader = _torque(leader, step, "leader", cfg.leader.law)
-            tau_a = _torque(follower, step, "follower", cfg.follower.law)
-            tau_b, sat_b = clip(step.tau_leader, p.limit_b) if limited else (step.tau_leader, 0)
-            tau_a, sat_a = clip(tau_a, p.limit_a) if limited else (tau_a, 0)
+            step.tau_leader = _torque(self.leader, step, "leader", cfg.leader.law)
+            tau_a = _torque(self.follower, step, "follower", cfg.follower.law)
+            tau_b, sat_b = clip(step.tau_leader, p.limit_b) if self.limited else (step.tau_leader, 0)
+            tau_a, sat_a = clip(tau_a, p.limit_a) if self.limited else (tau_a, 0)
             det = det3(ctl.J_a) * p.det_scale
-            row = rows[k]
+            row = rows[j]
             row[c["time"]], row[c["force"]], row[c["force_dot"]] = t, plant.F, plant.F_dot
             row[c["error"]], row[c["error_dot"]], row[c["leader_pose"]] = step.E, step.E_dot, plant.x_b
             row[c["tau_leader"]], row[c["tau_follower"]], row[c["force_meas"]] = tau_b, tau_a, step.F
             row[c["leader_q"]], row[c["leader_qd"]] = plant.q_b, plant.qd_b
             row[c["follower_q"]], row[c["follower_qd"]] = plant.q_a, plant.qd_a
-            row[c_det], row[c_sb], row[c_sa] = det, sat_b, sat_a
+            row[c["follower_det"]], row[c["sat_leader"]], row[c["sat_follower"]] = det, sat_b, sat_a
             stop.done = k + 1
-            if det0 is None:
-                det0 = det
-            stop.code, stop.value = check(d.qpos, d.qvel, plant.F, tau_b, tau_a, det, det0, p.vmax, p.fmax,
+            if self.det0 is None:
+                self.det0 = det
+            stop.code, stop.value = check(d.qpos, d.qvel, plant.F, tau_b, tau_a, det, self.det0, p.vmax, p.fmax,
                                           p.det_tol)
             if stop.code:
-                return
+                return True
             d.ctrl[ix.ctrl_b] = tau_b + win.dist_b[j]
             d.ctrl[ix.ctrl_a] = tau_a + win.dist_a[j]
             mujoco.mj_step(m, d, p.substeps)
-            if warning_counts(d) != before:  # the step raised a MuJoCo warning: row k diverged
+            if warning_counts(d) != self.before:  # the step raised a MuJoCo warning: row k diverged
                 stop.code = Code.MUJOCO_WARNING
-                return
-            if progress is not None and stop.done % every == 0:
-                progress(stop.done, p.steps)
+                return True
+        return False
+
+
+_COLUMNS = {g: (s.start if s.stop - s.start == 1 else s) for g, s in col.items()}

@@ -22,12 +22,12 @@ import numpy as np
 
 from twoarm_mj.laws import builtin_laws
 from twoarm_mj.loop.native.build import NativeUnavailable, load
-from twoarm_mj.loop.native.single import run_single
+from twoarm_mj.loop.native.single import NativeLoop
 from twoarm_mj.loop.divergence import BAD_WARNINGS, Code, Divergence, mujoco_reason, reason, warning_counts
-from twoarm_mj.loop.params import LoopParams, Window
-from twoarm_mj.loop.reference import run_reference
+from twoarm_mj.loop.params import LoopParams
+from twoarm_mj.loop.reference import ReferenceLoop
 from twoarm_mj.loop.result import RunResult
-from twoarm_mj.loop.trace import COLUMNS, Trace, col
+from twoarm_mj.loop.trace import COLUMNS, TraceWriter, col
 from twoarm_mj.model.config import Backend, Config
 from twoarm_mj.model.kinematics import leader_object_pose
 
@@ -70,30 +70,46 @@ class Simulation:
         self.params = LoopParams(cfg)
         self.model, self.steps = self.params.model, self.params.steps
 
-    def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 2000) -> RunResult:
+    def run(self, *, progress: Callable[[int, int], None] | None = None, every: int = 2000,
+            writer: TraceWriter | None = None, stop_requested: Callable[[], bool] | None = None) -> RunResult:
         """Step to the end, to the first sign of divergence, or to a Ctrl-C.
 
         Args:
             progress: called as ``progress(steps_done, steps_total)`` every ``every`` steps.
+            writer: where the rows go (default: kept in memory); a :class:`TraceWriter` with a
+                path streams them to Parquet, so memory does not grow with the run.
+            stop_requested: asked after every window of steps; True ends the run as interrupted
+                (as Ctrl-C does where Python's default handler raises KeyboardInterrupt).
         """
         p, cfg = self.params, self.cfg
         backend = backend_for(cfg)
+        writer = writer if writer is not None else TraceWriter()
         d = p.initial_data()
-        rows = np.full((p.steps, len(COLUMNS)), np.nan)
-        stop, interrupted = _Stop(), False
-
-        def fill_window(win: Window) -> None:
-            k = slice(win.k0, win.k0 + len(win.times))
-            rows[k, col["leader_pose_des"]] = leader_object_pose(win.q_des, cfg)
-            rows[k, col["dist_leader"]], rows[k, col["dist_follower"]] = win.dist_b, win.dist_a
-
+        stop, interrupted, last_time = _Stop(), False, 0.0
         before = warning_counts(d)
         messages: list[str] = []  # MuJoCo's warnings go into the reason, not to MUJOCO_LOG.TXT
         mujoco.set_mju_user_warning(lambda text: messages.append(text.strip()))
         start = _time.perf_counter()
         try:
-            loop = run_single if backend == "native" else run_reference
-            loop(p, d, rows, stop, fill_window, progress, every)
+            loop = (NativeLoop if backend == "native" else ReferenceLoop)(p, d)
+            rows = np.full((loop.window, len(COLUMNS)), np.nan)
+            for win in p.windows(loop.window):
+                n = len(win.times)
+                rows[:n, col["leader_pose_des"]] = leader_object_pose(win.q_des, cfg)
+                rows[:n, col["dist_leader"]], rows[:n, col["dist_follower"]] = win.dist_b, win.dist_a
+                try:
+                    stopped = loop.run_window(win, rows[:n], stop)
+                finally:  # the rows done, also when Ctrl-C stops the window
+                    writer.write(rows[:stop.done - win.k0])
+                    if stop.done > win.k0:
+                        last_time = float(rows[stop.done - win.k0 - 1, 0])
+                if stopped:
+                    break
+                if stop_requested is not None and stop_requested() and win.k0 + n < p.steps:
+                    interrupted = True
+                    break
+                if progress is not None and win.k0 + n < p.steps and (win.k0 + n) // every > win.k0 // every:
+                    progress(stop.done, p.steps)
         except KeyboardInterrupt:  # keep the rows done so far; the caller marks the run
             interrupted = True
         finally:
@@ -105,11 +121,10 @@ class Simulation:
             if stop.code == Code.MUJOCO_WARNING:
                 lastinfo = [d.warning[w].lastinfo for w in BAD_WARNINGS]
                 text = mujoco_reason(warning_counts(d), before, lastinfo, messages)
-            text = text or reason(stop.code, stop.value, cfg)
-            divergence = Divergence(float(rows[stop.done - 1, 0]), stop.done - 1, text)
+            divergence = Divergence(last_time, stop.done - 1, text or reason(stop.code, stop.value, cfg))
         if progress is not None:
             progress(p.steps if divergence is None and not interrupted else stop.done, p.steps)
-        return RunResult(cfg, Trace(rows[:stop.done]), divergence, wall, p.model, interrupted, backend)
+        return RunResult(cfg, writer.close(), divergence, wall, p.model, interrupted, backend)
 
 
 def simulate(cfg: Config, *, progress: Callable[[int, int], None] | None = None) -> RunResult:

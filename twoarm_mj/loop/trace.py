@@ -16,12 +16,15 @@ period; the actuators apply ``tau_* + dist_*``.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-__all__ = ["COLUMNS", "Trace", "col"]
+__all__ = ["COLUMNS", "Trace", "TraceWriter", "col", "CHUNK"]
+
+CHUNK = 16384  # rows a trace is written and read in (a Parquet row group): about 6.5 MB
 
 
 def _group(prefix: str, suffixes) -> list[str]:
@@ -66,35 +69,105 @@ col = _slices()
 
 
 class Trace:
-    """Columns of a run, backed by one (steps, len(COLUMNS)) float64 array.
+    """The columns of a run: in memory, or in a ``trace.parquet`` read a column or a chunk at a time.
 
     Args:
-        data: (steps, len(COLUMNS)) values in ``COLUMNS`` order.
+        data: (steps, len(COLUMNS)) values in ``COLUMNS`` order, or None with ``path``.
+        path: a trace.parquet file (as :class:`TraceWriter` writes it); nothing is read up front.
     """
 
-    def __init__(self, data: np.ndarray):
-        if data.ndim != 2 or data.shape[1] != len(COLUMNS):
+    def __init__(self, data: np.ndarray | None = None, *, path: str | Path | None = None):
+        if data is not None and (data.ndim != 2 or data.shape[1] != len(COLUMNS)):
             raise ValueError(f"trace data must be (steps, {len(COLUMNS)}), got {data.shape}")
-        self.data = data
-
-    def __len__(self) -> int:
-        return self.data.shape[0]
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        """One column (steps,) by name, or a group (steps, n) by group name (``"force"``)."""
-        if name in col:
-            return self.data[:, col[name]] if col[name].stop - col[name].start > 1 else self.data[:, col[name].start]
-        return self.data[:, COLUMNS.index(name)]
-
-    def to_table(self) -> pa.Table:
-        arrays = [pa.array(np.arange(len(self), dtype=np.int64))]
-        arrays += [pa.array(np.ascontiguousarray(self.data[:, i])) for i in range(len(COLUMNS))]
-        return pa.table(arrays, names=["step", *COLUMNS])
-
-    def write_parquet(self, path: str | Path) -> None:
-        pq.write_table(self.to_table(), path)
+        self._data, self.path = data, None if path is None else Path(path)
+        self._rows = len(data) if data is not None else pq.ParquetFile(self.path).metadata.num_rows
 
     @classmethod
     def read_parquet(cls, path: str | Path) -> "Trace":
-        table = pq.read_table(path, columns=COLUMNS)
-        return cls(np.column_stack([table.column(n).to_numpy() for n in COLUMNS]))
+        pq.read_schema(path).field(COLUMNS[-1])  # another version's file fails here, not later
+        return cls(path=path)
+
+    def __len__(self) -> int:
+        return self._rows
+
+    @property
+    def data(self) -> np.ndarray:
+        """All of it as one (steps, len(COLUMNS)) array (for a long run, prefer :meth:`chunks`)."""
+        if self._data is not None:
+            return self._data
+        table = pq.read_table(self.path, columns=COLUMNS)
+        return np.column_stack([table.column(n).to_numpy() for n in COLUMNS])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """One column (steps,) by name, a group (steps, n) by group name (``"force"``), or ``"step"``."""
+        if name == "step":
+            return np.arange(len(self), dtype=np.int64)
+        cols = col[name] if name in col else slice(COLUMNS.index(name), COLUMNS.index(name) + 1)
+        if self._data is not None:
+            out = self._data[:, cols]
+        else:
+            table = pq.read_table(self.path, columns=COLUMNS[cols])
+            out = np.column_stack([table.column(n).to_numpy() for n in COLUMNS[cols]])
+        return out if cols.stop - cols.start > 1 else out[:, 0]
+
+    def chunks(self, size: int = CHUNK) -> Iterator[tuple[int, np.ndarray]]:
+        """(first row, rows (n, len(COLUMNS))) in order, at most ``size`` rows each."""
+        if self._data is not None:
+            for k0 in range(0, len(self), size):
+                yield k0, self._data[k0:k0 + size]
+            return
+        k0 = 0
+        for batch in pq.ParquetFile(self.path).iter_batches(batch_size=size, columns=COLUMNS):
+            rows = np.column_stack([batch.column(i).to_numpy() for i in range(len(COLUMNS))])
+            yield k0, rows
+            k0 += len(rows)
+
+    def write_parquet(self, path: str | Path) -> None:
+        writer = TraceWriter(path)
+        for _, rows in self.chunks():
+            writer.write(rows)
+        writer.close()
+
+
+def _table(rows: np.ndarray, k0: int) -> pa.Table:
+    arrays = [pa.array(np.arange(k0, k0 + len(rows), dtype=np.int64))]
+    arrays += [pa.array(np.ascontiguousarray(rows[:, i])) for i in range(len(COLUMNS))]
+    return pa.table(arrays, names=["step", *COLUMNS])
+
+
+class TraceWriter:
+    """A run's rows as the loop makes them, window by window: kept in memory (``path`` None), or
+    streamed to ``path`` in Parquet row groups of ``row_group`` rows, so that a run's memory does
+    not grow with its length."""
+
+    def __init__(self, path: str | Path | None = None, *, row_group: int = CHUNK):
+        self.path, self.row_group = None if path is None else Path(path), row_group
+        self._pending: list[np.ndarray] = []
+        self._buffered = self._written = 0
+        self._writer: pq.ParquetWriter | None = None
+
+    def write(self, rows: np.ndarray) -> None:
+        """Append rows (n, len(COLUMNS)) (copied)."""
+        self._pending.append(np.array(rows, dtype=float))
+        self._buffered += len(rows)
+        if self.path is not None and self._buffered >= self.row_group:
+            self._flush()
+
+    def _flush(self, everything: bool = False) -> None:
+        rows = np.concatenate(self._pending) if self._pending else np.zeros((0, len(COLUMNS)))
+        n = len(rows) if everything else len(rows) - len(rows) % self.row_group  # whole row groups only
+        table = _table(rows[:n], self._written)
+        if self._writer is None:
+            self._writer = pq.ParquetWriter(self.path, table.schema)
+        self._writer.write_table(table, row_group_size=self.row_group)
+        self._written += n
+        self._pending, self._buffered = ([rows[n:]] if n < len(rows) else []), len(rows) - n
+
+    def close(self) -> Trace:
+        """The trace written (in memory, or the Parquet file's, read lazily)."""
+        if self.path is None:
+            return Trace(np.concatenate(self._pending) if self._pending else np.zeros((0, len(COLUMNS))))
+        if self._pending or self._writer is None:
+            self._flush(everything=True)
+        self._writer.close()
+        return Trace(path=self.path)

@@ -21,6 +21,7 @@ __all__ = [
     "LinkConfig", "BaseConfig", "SensingConfig", "ActuationConfig", "Integrator", "Backend", "LAW_REFERENCE",
 ]
 
+MAX_STEPS = 2**31 - 1  # physics steps of a run: loop.c counts them in an int
 LAW_REFERENCE = r"^[A-Za-z_][A-Za-z0-9_]*$|^[A-Za-z_][A-Za-z0-9_.]*:[A-Za-z_][A-Za-z0-9_]*$"
 """A built-in law's name, or ``package.module:Name`` (:mod:`twoarm_mj.laws`)."""
 
@@ -60,6 +61,9 @@ class SimConfig(StrictModel):
         timestep = info.data.get("timestep")
         if timestep is not None and timestep > duration:
             raise ValueError(f"shorter than one step (sim.timestep = {timestep:g} s)")
+        if timestep is not None and duration / timestep > MAX_STEPS:
+            raise ValueError(f"{duration / timestep:.3g} steps of sim.timestep = {timestep:g} s; at most {MAX_STEPS} "
+                             "(a run's steps are counted in 32 bits)")
         return duration
 
     @field_validator("control_period")
@@ -76,6 +80,9 @@ class SimConfig(StrictModel):
         duration = info.data.get("duration")
         if duration is not None and period > duration:
             raise ValueError(f"longer than sim.duration = {duration:g} s")
+        if duration is not None and duration / timestep > MAX_STEPS:
+            raise ValueError(f"sim.duration = {duration:g} s is {duration / timestep:.3g} physics steps; at most "
+                             f"{MAX_STEPS}")
         return period
 
     @property

@@ -4,7 +4,8 @@ Unknown keys, wrong types, wrong shapes and out-of-range values raise :class:`Co
 one line per problem naming the field, the value and what is allowed; so do unreachable poses
 and law references that do not resolve (:func:`twoarm_mj.laws.check_laws`). Files are read
 with YAML's safe loader, taught that ``1e8`` is a float (YAML 1.2; PyYAML's YAML 1.1 reads it
-as a string).
+as a string); hostile or careless YAML is refused before it is built
+(:mod:`twoarm_mj.model.yaml_input`).
 
 Example::
 
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import re
 import typing
 from pathlib import Path
 from typing import Any
@@ -24,25 +24,15 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from twoarm_mj.errors import ConfigError
+from twoarm_mj.errors import ConfigError, short_repr as _short
 from twoarm_mj.laws import check_laws
 from twoarm_mj.model.config import Config, DisturbanceConfig
 from twoarm_mj.model.kinematics import check_reachable
+from twoarm_mj.model.yaml_input import (MAX_ALIASES, MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, load_yaml,
+                                        read_yaml_file, yaml_reason as _yaml_reason)
 
-__all__ = ["load_config", "apply_overrides", "config_reference", "load_yaml"]
-
-
-class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml where PyYAML has it
-    """yaml.SafeLoader that also reads exponents without a sign or a dot (1e8, 2.5e3) as floats."""
-
-
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float",
-                              re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
-
-
-def load_yaml(text: str) -> Any:
-    """YAML text to Python, with the loader of config files and --set values."""
-    return yaml.load(text, Loader=_Loader)
+__all__ = ["load_config", "apply_overrides", "config_reference", "load_yaml", "read_yaml_file",
+           "MAX_FILE_BYTES", "MAX_NODES", "MAX_ALIASES", "MAX_DEPTH"]
 
 
 def apply_overrides(data: dict, sets: list[str]) -> dict:
@@ -59,9 +49,9 @@ def apply_overrides(data: dict, sets: list[str]) -> dict:
             problems.append(f"--set {item!r}: expected KEY=VALUE, e.g. follower.law=decoupled")
             continue
         try:
-            value = load_yaml(raw) if raw.strip() else None
+            value = load_yaml(raw, f"--set {key}") if raw.strip() else None
         except yaml.YAMLError as exc:
-            problems.append(f"--set {key}: value {raw!r} is not valid YAML ({_yaml_reason(exc)})")
+            problems.append(f"--set {key}: value {_short(raw)} is not valid YAML ({_yaml_reason(exc)})")
             continue
         node, parts = data, key.split(".")
         for depth, part in enumerate(parts):
@@ -96,14 +86,7 @@ def load_config(path: str | Path | None = None, sets: list[str] = ()) -> Config:
     data: Any = {}
     if path is not None:
         path = Path(path)
-        if not path.is_file():
-            raise ConfigError([f"config: file '{path}' does not exist"])
-        try:
-            data = load_yaml(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError([f"config: '{path}' is not valid YAML ({_yaml_reason(exc)})"]) from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError([f"config: cannot read '{path}' ({exc})"]) from None
+        data = read_yaml_file(path, "config") or {}
         if not isinstance(data, dict):
             raise ConfigError([f"config: '{path}' must hold a mapping of sections, got {type(data).__name__}"])
     base = Config().model_dump(mode="json")
@@ -132,12 +115,6 @@ def _merge(base: Any, over: Any) -> Any:
     return over
 
 
-def _yaml_reason(exc: yaml.YAMLError) -> str:
-    mark = getattr(exc, "problem_mark", None)
-    what = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-    return f"{what} at line {mark.line + 1}, column {mark.column + 1}" if mark else what
-
-
 def _describe(exc: ValidationError) -> list[str]:
     """One line per problem: field, value got, what is allowed (per-item errors merged)."""
     lines: list[str] = []
@@ -153,7 +130,7 @@ def _describe(exc: ValidationError) -> list[str]:
             continue
         if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
             got = err["input"].get("kind") if isinstance(err["input"], dict) else None
-            lines.append(f"{'.'.join(loc)}.kind: " + (f"got {got!r}; " if got is not None else "missing; ")
+            lines.append(f"{'.'.join(loc)}.kind: " + (f"got {_short(got)}; " if got is not None else "missing; ")
                          + f"must be one of {', '.join(sorted(_TAGS))}")
             continue
         if loc and loc[-1].isdigit() and err["type"] != "model_type":
@@ -202,11 +179,6 @@ def _tag(model: type[BaseModel]) -> str | None:
 
 
 _TAGS = frozenset(t for m in _models_in(DisturbanceConfig.model_fields["leader"].annotation) if (t := _tag(m)))
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def config_reference() -> list[tuple[str, str, str]]:

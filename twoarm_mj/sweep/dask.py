@@ -1,47 +1,96 @@
-"""The Dask engine for sweeps: each chunk of points is one Batch on one worker.
+"""The Dask engine for sweeps: each chunk of points is one task on one worker.
 
 ``--engine dask --address tcp://HOST:PORT`` uses a running cluster (start one with
 ``dask scheduler`` and ``dask worker tcp://HOST:8786 --nthreads 1`` on each machine, each with
 twoarm-mj installed); without an address a LocalCluster of two single-threaded worker
 processes is started and stopped around the sweep. The chunks and the code that runs them are
 the local engine's, so the results are the same.
+
+The engine connects when it is entered, before the sweep's folder is made, so an unreachable
+scheduler leaves nothing behind. While chunks run it watches the cluster: when no worker has
+been left for ``worker_timeout`` seconds (or a chunk's workers keep dying), it stops with the
+workers it lost named; the chunks finished until then are on disk and ``--resume`` continues.
 """
 
 from __future__ import annotations
 
 import os
+import time
 
 from twoarm_mj.errors import UserFacingError
 from twoarm_mj.sweep.engines import run_chunk
 
-__all__ = ["dask_engine"]
+__all__ = ["DaskEngine"]
 
 
-def dask_engine(address: str | None = None, *, workers: int = 2, nthread: int = 1):
-    """An engine for :meth:`twoarm_mj.sweep.Sweep.run` that maps chunks over a Dask cluster."""
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise UserFacingError("--engine dask needs dask[distributed]: pip install 'twoarm-mj[distributed]'") from None
+class DaskEngine:
+    """Maps chunks over a Dask cluster (a context manager; see the module docstring)."""
 
-    def engine(payload: list[list[dict]], trace_every: int = 0):
-        cluster = None
-        if address is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True)
+    def __init__(self, address: str | None = None, *, workers: int = 2, nthread: int = 1,
+                 worker_timeout: float = 60.0, poll: float = 1.0):
+        self.address, self.workers, self.nthread = address, workers, nthread
+        self.worker_timeout, self.poll = worker_timeout, poll
+        self.client = self.cluster = None
+
+    def __enter__(self) -> "DaskEngine":
         try:
-            client = Client(address if address is not None else cluster)
-        except OSError as exc:
-            if cluster is not None:
-                cluster.close()
-            raise UserFacingError(f"--address {address}: cannot reach a Dask scheduler ({exc})") from None
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise UserFacingError("--engine dask needs dask[distributed]: pip install 'twoarm-mj[distributed]'") from None
+        if self.address is None:
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, dashboard_address=None,
+                                        processes=True)
         try:
-            futures = {client.submit(run_chunk, chunk, nthread, trace_every, os.getcwd(), pure=False): slot
-                       for slot, chunk in enumerate(payload)}
-            for future in as_completed(futures):
-                yield futures[future], future.result()
+            self.client = Client(self.address if self.address is not None else self.cluster,
+                                 timeout=min(10.0, self.worker_timeout))
+        except (OSError, TimeoutError) as exc:
+            self.__exit__()
+            raise UserFacingError(f"--address {self.address}: cannot reach a Dask scheduler ({exc})") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
+
+    def _workers(self) -> set[str]:
+        return set(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+
+    def __call__(self, payload: list[list[dict]], trace_every: int = 0):
+        """(slot, result) of each chunk as it finishes."""
+        from dask.distributed import wait
+
+        futures = {self.client.submit(run_chunk, chunk, self.nthread, trace_every, os.getcwd(), pure=False): slot
+                   for slot, chunk in enumerate(payload)}
+        seen, alone_since = self._workers(), None
+        try:
+            while futures:
+                try:
+                    done, _ = wait(list(futures), timeout=self.poll, return_when="FIRST_COMPLETED")
+                except TimeoutError:  # nothing finished in this poll
+                    done = set()
+                for future in done:
+                    slot = futures.pop(future)
+                    try:
+                        result = future.result()
+                    except Exception as exc:  # noqa: BLE001 - Dask's KilledWorker and the like
+                        if type(exc).__name__ != "KilledWorker":
+                            raise
+                        raise UserFacingError(f"--engine dask: the workers running chunk {slot} kept dying "
+                                              f"({exc}); the finished chunks are kept, `--resume` continues") from None
+                    yield slot, result
+                now = self._workers()
+                seen |= now
+                if now:
+                    alone_since = None
+                elif alone_since is None:
+                    alone_since = time.monotonic()
+                elif time.monotonic() - alone_since > self.worker_timeout:
+                    raise UserFacingError(
+                        f"--engine dask: no worker left for {self.worker_timeout:g} s (lost: {', '.join(sorted(seen))}); "
+                        f"{len(futures)} chunks did not run; the finished chunks are kept, `--resume` continues")
         finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-
-    return engine
+            for future in futures:
+                future.cancel()

@@ -36,7 +36,7 @@ from twoarm_mj.loop.params import LoopParams
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.disturbance import disturbance_series
 
-__all__ = ["run_chunk", "local_engine", "exact"]
+__all__ = ["run_chunk", "LocalEngine", "exact"]
 
 _Q0_BUDGET = 256 * 2**20  # bytes of Q(t,0,0) series kept for streaming lambda_2 in one chunk
 
@@ -161,28 +161,36 @@ def _pool_task(args):
     return slot, run_chunk(chunk, 1, trace_every, search_path)
 
 
-def local_engine(nthread: int = 0, workers: int | None = None):
+class LocalEngine:
     """Chunks on this machine: compiled ones here on MuJoCo's thread pool, the others in a pool
-    of ``workers`` processes (default: one per CPU)."""
+    of ``workers`` processes (default: one per CPU). A context manager, like the Dask engine."""
 
-    def engine(payload: list[list[dict]], trace_every: int = 0):
+    def __init__(self, nthread: int = 0, workers: int | None = None):
+        self.nthread, self.workers = nthread, workers
+
+    def __enter__(self) -> "LocalEngine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def __call__(self, payload: list[list[dict]], trace_every: int = 0):
+        """(slot, result) of each chunk as it finishes."""
         reference = [(slot, chunk, trace_every, os.getcwd()) for slot, chunk in enumerate(payload)
                      if not _compiled(chunk)]
         pool = None
         try:
             if reference:
                 ctx = multiprocessing.get_context("forkserver" if sys.platform == "linux" else "spawn")
-                pool = ctx.Pool(min(workers or os.cpu_count() or 1, len(reference)), initializer=_ignore_sigint)
+                pool = ctx.Pool(min(self.workers or os.cpu_count() or 1, len(reference)), initializer=_ignore_sigint)
                 pending = pool.imap_unordered(_pool_task, reference)
             done = {slot for slot, *_ in reference}
             for slot, chunk in enumerate(payload):
                 if slot not in done:
-                    yield slot, run_chunk(chunk, nthread, trace_every)
+                    yield slot, run_chunk(chunk, self.nthread, trace_every)
             if pool is not None:
                 yield from pending
         finally:
             if pool is not None:
                 pool.terminate()
                 pool.join()
-
-    return engine

@@ -8,7 +8,9 @@ summary metrics and verdict, and the stability test (:mod:`twoarm_mj.sweep.engin
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 from pathlib import Path
 from typing import Callable, Iterable
 
@@ -19,15 +21,48 @@ import yaml
 
 from twoarm_mj.errors import ConfigError
 from twoarm_mj.io.ownership import check_replaceable, read_marker, write_marker
-from twoarm_mj.model.loading import load_yaml
+from twoarm_mj.io.provenance import code_version
+from twoarm_mj.io.safety import check_writable_target
+from twoarm_mj.model.loading import load_config, load_yaml
+from twoarm_mj.model.scene import MJCF_PATH
 from twoarm_mj.sweep.spec import expand_points, load_sweep, point_configs
 
 __all__ = ["Sweep", "SWEEP_FILES"]
 
-SWEEP_FILES = ("sweep.yaml", "chunks", "traces", "results.parquet", "map.png")  # what a sweep folder holds
+SWEEP_FILES = ("sweep.yaml", "fingerprint.json", "chunks", "traces", "results.parquet", "map.png")  # a sweep's folder
 _RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "leader_law": pa.string(),
                  "backend": pa.string(),
                  "steps": pa.int64(), "saturated_steps": pa.int64(), "condition_holds": pa.bool_()}
+
+
+def _flat(d, prefix: str = "") -> dict:
+    if isinstance(d, dict):
+        return {k: v for key, val in d.items() for k, v in _flat(val, f"{prefix}{key}.").items()}
+    if isinstance(d, list) and d and all(isinstance(v, dict) for v in d):
+        return {k: v for i, val in enumerate(d) for k, v in _flat(val, f"{prefix}{i}.").items()}
+    return {prefix.rstrip("."): d}
+
+
+def _differences(old: dict | None, new: dict, finished: list[int], chunks: list[list[int]]) -> list[str]:
+    """What differs between the fingerprint the finished chunks ran with and this sweep's."""
+    if old is None:
+        return ["it has no fingerprint.json (it was written by an older twoarm-mj)"]
+    out = []
+    if old["code"]["source"] != new["code"]["source"]:
+        out.append(f"twoarm-mj's code changed (version {old['code']['twoarm_mj']}, source {old['code']['source']}"
+                   f" -> version {new['code']['twoarm_mj']}, source {new['code']['source']})")
+    if old["mjcf"] != new["mjcf"]:
+        out.append("the scene's MJCF (mjcf/dual_arm.xml) changed")
+    a, b = _flat(old["base"]), _flat(new["base"])
+    changed = [f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+    if changed:
+        out.append("the base config changed: " + ", ".join(changed[:5]) + (f" and {len(changed) - 5} more"
+                                                                           if len(changed) > 5 else ""))
+    stale = [c for c in finished if c >= len(old["chunks"]) or old["chunks"][c] != new["chunks"][c]]
+    if stale and not changed:
+        out.append(f"the points of {len(stale)} finished chunk(s) are not this sweep's (first: points "
+                   f"{chunks[stale[0]][0]}-{chunks[stale[0]][-1]})")
+    return out
 
 
 class Sweep:
@@ -48,23 +83,56 @@ class Sweep:
     def pending(self) -> list[int]:
         return [c for c in range(len(self.chunks)) if not self._chunk_file(c).is_file()]
 
-    def prepare(self, *, resume: bool) -> None:
-        """Create the output folder; a sweep's folder is reused only with resume."""
-        spec_file = self.out / "sweep.yaml"
-        try:
-            check_replaceable(self.out, "sweep", force=False)  # new, empty, or refused
-        except ConfigError:
-            ours = read_marker(self.out) if self.out.is_dir() and not self.out.is_symlink() else None
-            if ours is None or ours.get("kind") != "sweep":
-                raise
-            if not resume:
-                raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it "
-                                   "or choose another folder"]) from None
-        if resume and spec_file.is_file() and load_yaml(spec_file.read_text()) != self._resolved():
-            raise ConfigError([f"--resume: '{self.out}' holds a different sweep (its sweep.yaml differs)"])
+    def prepare(self, *, resume: bool, force: bool = False) -> None:
+        """Create the output folder (call it holding the folder's lock). A folder of this tool's
+        that holds finished chunks is continued only with ``resume``, and only if its
+        fingerprint (:meth:`fingerprint`) matches this sweep's for every finished chunk; with
+        ``force`` its results are removed and the sweep starts afresh (only a sweep folder
+        twoarm-mj wrote that holds nothing else)."""
+        check_writable_target(self.out)
+        ours = read_marker(self.out) if self.out.is_dir() and not self.out.is_symlink() else None
+        if ours is None or ours.get("kind") != "sweep" or force:
+            check_replaceable(self.out, "sweep", force=force)  # new or empty, or (forced) only ours, else refused
+        if force and ours is not None:
+            for name in ours["files"]:
+                path = self.out / name
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                elif path.exists() or path.is_symlink():
+                    path.unlink()
+        finished = [c for c in range(len(self.chunks)) if c not in set(self.pending())]
+        has_chunks = (self.out / "chunks").is_dir() and any((self.out / "chunks").glob("chunk-*.parquet"))
+        new = self.fingerprint()
+        if has_chunks and not resume:
+            raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it "
+                               "or choose another folder"])
+        if has_chunks:
+            spec_file, print_file = self.out / "sweep.yaml", self.out / "fingerprint.json"
+            if spec_file.is_file() and load_yaml(spec_file.read_text()) != self._resolved():
+                raise ConfigError([f"--resume: '{self.out}' holds a different sweep (its sweep.yaml differs)"])
+            old = json.loads(print_file.read_text()) if print_file.is_file() else None
+            problems = _differences(old, new, finished, self.chunks)
+            if problems:
+                raise ConfigError([f"--resume: '{self.out}' holds chunks of another experiment: {p}" for p in problems]
+                                  + ["start it afresh with another --out"])
         (self.out / "chunks").mkdir(parents=True, exist_ok=True)
         write_marker(self.out, "sweep", SWEEP_FILES)
-        spec_file.write_text(yaml.safe_dump(self._resolved(), sort_keys=False))
+        (self.out / "sweep.yaml").write_text(yaml.safe_dump(self._resolved(), sort_keys=False))
+        if not has_chunks:
+            (self.out / "fingerprint.json").write_text(json.dumps(new, indent=1) + "\n")
+
+    def fingerprint(self) -> dict:
+        """What decides the results: the code, the scene's MJCF, the base config, and a hash of
+        every point's fully resolved config, chunk by chunk."""
+        chunks = []
+        for ids in self.chunks:
+            h = hashlib.sha256()
+            for i in ids:
+                h.update(self.configs[i].model_dump_json().encode())
+            chunks.append(h.hexdigest()[:16])
+        base = load_config((self.path.parent / self.spec.base).resolve(), list(self.spec.set))
+        return {"code": code_version(), "mjcf": hashlib.sha256(MJCF_PATH.read_bytes()).hexdigest()[:16],
+                "base": base.model_dump(mode="json"), "chunks": chunks}
 
     def _resolved(self) -> dict:
         return {"sweep": self.spec.model_dump(mode="json"), "points": len(self.points), "axes": self.keys}
@@ -101,15 +169,23 @@ class Sweep:
             fields.append(pa.field(name, kind))
         return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
-    def run(self, engine: Callable[[list[list[dict]]], Iterable[tuple[int, list[dict]]]],
-            progress: Callable[[int], None] | None = None) -> pa.Table:
-        """Run the pending chunks with ``engine`` and gather results.parquet."""
+    def run(self, engine: Callable[[list[list[dict]], int], Iterable[tuple[int, tuple]]], *,
+            progress: Callable[[int], None] | None = None,
+            stop_requested: Callable[[], bool] | None = None) -> pa.Table | None:
+        """Run the pending chunks with ``engine``, each written as it finishes, and gather
+        results.parquet; None if ``stop_requested`` said to stop first (finished chunks stay)."""
         pending = self.pending()
         payload = [[self.configs[i].model_dump(mode="json") for i in self.chunks[c]] for c in pending]
-        for slot, (rows, trace) in engine(payload, self.spec.trace_every):
-            self.write_chunk(pending[slot], rows, trace)
-            if progress is not None:
-                progress(len(rows))
+        results = engine(payload, self.spec.trace_every)
+        try:
+            for slot, (rows, trace) in results:
+                self.write_chunk(pending[slot], rows, trace)
+                if progress is not None:
+                    progress(len(rows))
+                if stop_requested is not None and stop_requested():
+                    return None
+        finally:
+            results.close()  # stops a pool or cancels a cluster's tasks
         return self.gather()
 
     def gather(self) -> pa.Table:

@@ -14,25 +14,28 @@ A sweep file::
     trace_every: 0                          # n > 0 keeps every n-th step in traces/
 
 Axis values are YAML values applied like ``--set`` (so ``leader.kp: [400, 900]`` sweeps the
-scalar gain, and a value may itself be a list).
+scalar gain, and a value may itself be a list). The file is read like a config file (same size,
+alias and duplicate-key checks), and a sweep may have at most ``MAX_POINTS`` points.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from twoarm_mj.errors import ConfigError
+from twoarm_mj.errors import ConfigError, short_repr
 from twoarm_mj.model.config import Config
-from twoarm_mj.model.loading import load_config, load_yaml
+from twoarm_mj.model.loading import load_config, read_yaml_file
 
-__all__ = ["SweepSpec", "RandomSpec", "load_sweep", "expand_points", "point_configs"]
+__all__ = ["SweepSpec", "RandomSpec", "load_sweep", "expand_points", "point_configs", "MAX_POINTS"]
+
+MAX_POINTS = 100_000  # about half an hour at the local engine's 49 points/s; each keeps a Config
 
 
 class _Strict(BaseModel):
@@ -52,7 +55,7 @@ class RandomSpec(_Strict):
                 raise ValueError(f"{key}: give one of uniform: [lo, hi], loguniform: [lo, hi], choice: [...]")
             kind, args = next(iter(dist.items()))
             if kind != "choice" and (len(args) != 2 or not args[0] < args[1]):
-                raise ValueError(f"{key}: {kind} needs [lo, hi] with lo < hi, got {args}")
+                raise ValueError(f"{key}: {kind} needs [lo, hi] with lo < hi, got {short_repr(args)}")
             if kind == "loguniform" and args[0] <= 0:
                 raise ValueError(f"{key}: loguniform needs lo > 0, got {args[0]}")
         return axes
@@ -81,11 +84,16 @@ def _axis_values(key: str, spec: Any) -> list:
         return spec
     if isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("linspace", "logspace"):
         kind, args = next(iter(spec.items()))
-        if not (isinstance(args, list) and len(args) == 3 and float(args[2]).is_integer() and args[2] >= 1):
-            raise ConfigError([f"grid.{key}: {kind} needs [start, stop, count], got {args!r}"])
+        numbers = isinstance(args, list) and len(args) == 3 and all(isinstance(a, (int, float)) for a in args)
+        if not (numbers and float(args[2]).is_integer() and 1 <= args[2] <= MAX_POINTS):
+            raise ConfigError([f"grid.{key}: {kind} needs [start, stop, count] with 1 <= count <= "
+                               f"{MAX_POINTS:,}, got {short_repr(args)}"])
         fn = np.linspace if kind == "linspace" else np.geomspace
-        return [float(f"{v:.12g}") for v in fn(args[0], args[1], int(args[2]))]  # no 0.39999999999999997
-    raise ConfigError([f"grid.{key}: got {spec!r}; give a list of values or {{linspace: [a, b, n]}}"])
+        try:
+            return [float(f"{v:.12g}") for v in fn(args[0], args[1], int(args[2]))]  # no 0.39999999999999997
+        except ValueError as exc:  # geomspace through zero
+            raise ConfigError([f"grid.{key}: {kind} {short_repr(args)}: {exc}"]) from None
+    raise ConfigError([f"grid.{key}: got {short_repr(spec)}; give a list of values or {{linspace: [a, b, n]}}"])
 
 
 def expand_points(spec: SweepSpec) -> tuple[list[str], list[dict[str, Any]]]:
@@ -95,8 +103,13 @@ def expand_points(spec: SweepSpec) -> tuple[list[str], list[dict[str, Any]]]:
     if spec.grid is not None:
         keys = list(spec.grid)
         values = [_axis_values(k, spec.grid[k]) for k in keys]
+        if (n := math.prod(len(v) for v in values)) > MAX_POINTS:
+            raise ConfigError([f"sweep: grid makes {n:,} points ({' x '.join(str(len(v)) for v in values)}); "
+                               f"at most {MAX_POINTS:,} are allowed"])
         return keys, [dict(zip(keys, combo)) for combo in itertools.product(*values)]
     r = spec.random
+    if r.samples > MAX_POINTS:
+        raise ConfigError([f"random.samples: got {r.samples:,}; at most {MAX_POINTS:,} are allowed"])
     rng = np.random.default_rng(r.seed)
     keys = list(r.axes)
     columns = {}
@@ -116,13 +129,9 @@ def _plain(value):
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep file; raise :class:`ConfigError` on any bad input."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError([f"sweep: file '{path}' does not exist"])
-    try:
-        data = load_yaml(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError([f"sweep: '{path}' is not valid YAML ({exc})"]) from None
+    data = read_yaml_file(path, "sweep")
     if not isinstance(data, dict):
         raise ConfigError([f"sweep: '{path}' must hold a mapping"])
     try:
@@ -147,11 +156,11 @@ def point_configs(spec: SweepSpec, sweep_dir: Path, points: list[dict]) -> list[
     base = (sweep_dir / spec.base).resolve()
     configs, problems = [], []
     for i, params in enumerate(points):
-        sets = [*spec.set, *(f"{k}={json.dumps(v)}" for k, v in params.items())]
+        sets = [*spec.set, *(f"{k}={json.dumps(v, default=str)}" for k, v in params.items())]
         try:
             configs.append(load_config(base, sets))
-        except ConfigError as exc:
-            problems += [f"point {i} ({params}): {line}" for line in exc.problems]
+        except ConfigError as exc:  # the point's values in a bounded repr: they may be big
+            problems += [f"point {i} ({short_repr(params, 120)}): {line}" for line in exc.problems]
             if len(problems) >= 10:
                 break
     if problems:

@@ -7,6 +7,6 @@ declares the C/Python boundary, :mod:`~twoarm_mj.loop.native.single` runs one co
 
 from twoarm_mj.loop.native.batch import NativeResults, run_batch
 from twoarm_mj.loop.native.build import NativeUnavailable, load
-from twoarm_mj.loop.native.single import run_single
+from twoarm_mj.loop.native.single import NativeLoop
 
-__all__ = ["NativeUnavailable", "NativeResults", "load", "run_single", "run_batch"]
+__all__ = ["NativeUnavailable", "NativeResults", "load", "NativeLoop", "run_batch"]

@@ -1,19 +1,37 @@
 """Building and loading ``loop.c`` and ``step.c``, and filling their run structure from a config.
 
 The sources are compiled once per source, MuJoCo version, compiler and flags with the system's
-C compiler (``$CC``, else ``cc``) against the headers and library that ship in the ``mujoco``
-wheel, and cached in ``$TWOARM_MJ_CACHE`` (default ``~/.cache/twoarm-mj``). Before anything
-runs, the loader compares every field of ``tm_run`` as the compiler laid it out (``tm_field``)
-with the ctypes side of :mod:`~twoarm_mj.loop.native.layout`: offset, size and type.
+C compiler (``$CC``, else ``cc``; split like a shell would, so ``CC="ccache gcc"`` works, and
+the whole string is part of the cache key) against the headers and library that ship in the
+``mujoco`` wheel, and cached in ``$TWOARM_MJ_CACHE`` (default ``~/.cache/twoarm-mj``).
+
+A cached library is code this process will run, so it is loaded only when it is what we built:
+
+* the cache folder must belong to this user and be writable by no one else (it is created with
+  mode 0o700); the library and its digest must belong to this user, else NativeUnavailable;
+* ``loop-<key>.so.sha256`` beside the library holds its sha256; a library that is empty, not a
+  regular file, or whose digest is missing or differs (truncated, planted, half replaced by a
+  concurrent builder) is rebuilt, never loaded.
+
+A build goes to a temporary file in the cache folder, is refused if the compiler wrote nothing,
+is loaded once from there, then renamed over ``loop-<key>.so`` and only then gets its digest
+(written to a temporary file, fsynced, renamed). Concurrent builders (Dask workers) race
+harmlessly: each rename is atomic, and a reader that finds a library and a digest that do not
+match rebuilds. Before anything runs, the loader compares every field of ``tm_run`` as the
+compiler laid it out (``tm_field``) with the ctypes side of
+:mod:`~twoarm_mj.loop.native.layout`: offset, size and type.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import math
 import os
+import shlex
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -65,35 +83,136 @@ def _cache_dir() -> Path:
     return Path(base) / "twoarm-mj"
 
 
-def _build() -> Path:
+_WHAT_TO_DO = "set TWOARM_MJ_CACHE to a folder only you can write, or sim.backend=python"
+
+
+def _compiler() -> tuple[str, list[str]]:
+    """``$CC`` (else ``cc``) as given, and as the argument list a shell would make of it."""
+    cc = os.environ.get("CC", "").strip() or "cc"
+    try:
+        argv = shlex.split(cc)
+    except ValueError as exc:
+        raise NativeUnavailable(f"$CC={cc!r} is not a command line ({exc}); fix it, "
+                                "or set sim.backend=python") from None
+    return cc, argv or [""]
+
+
+def _private_folder() -> Path:
+    """The cache folder, created with mode 0o700 if missing; NativeUnavailable unless it is a
+    folder of this user's that no one else can write (what is in it gets loaded as code)."""
+    folder = _cache_dir()
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    st = os.stat(folder)  # mkdir has made sure it is a folder
+    if st.st_uid != os.geteuid():
+        raise NativeUnavailable(f"the native loop's cache folder {folder} belongs to another user "
+                                f"(uid {st.st_uid}), so its libraries are not loaded; {_WHAT_TO_DO}")
+    if st.st_mode & 0o022:
+        raise NativeUnavailable(f"the native loop's cache folder {folder} can be written by others "
+                                f"(mode {stat.S_IMODE(st.st_mode):o}), so its libraries are not loaded; "
+                                f"run chmod go-w {folder}, or {_WHAT_TO_DO}")
+    return folder
+
+
+def _read_own(path: Path) -> bytes | None:
+    """The bytes of ``path``; None where it is missing or not a regular file (a link, say);
+    NativeUnavailable where it belongs to another user."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if st.st_uid != os.geteuid():
+        raise NativeUnavailable(f"{path} in the native loop's cache belongs to another user (uid {st.st_uid}) "
+                                f"and is not loaded; delete it, or {_WHAT_TO_DO}")
+    return path.read_bytes() if stat.S_ISREG(st.st_mode) else None
+
+
+def _digest_file(target: Path) -> Path:
+    return target.with_name(target.name + ".sha256")
+
+
+def _is_ours(target: Path) -> bool:
+    """Whether ``target`` is a complete library whose digest beside it matches its bytes."""
+    data = _read_own(target)
+    if not data:
+        return False
+    recorded = _read_own(_digest_file(target))
+    return recorded is not None and recorded.split()[:1] == [hashlib.sha256(data).hexdigest().encode()]
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make the renames in ``folder`` durable, where the platform and file system can."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        os.fsync(fd)
+        os.close(fd)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` all at once: a temporary file beside it, fsynced, renamed."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _open(path: Path) -> ctypes.CDLL:
+    try:
+        return ctypes.CDLL(str(path))
+    except OSError as exc:
+        raise NativeUnavailable(f"loading the native loop {path} failed ({exc}); delete it to rebuild, "
+                                "or set sim.backend=python") from None
+
+
+def _library() -> ctypes.CDLL:
+    """The compiled loop, opened from the cache where a verified build is there, else built."""
     include, lib = _mujoco_files()
-    cc = os.environ.get("CC", "cc")
+    cc, argv = _compiler()
     source = b"".join(p.read_bytes() for p in _SOURCES) + layout.header().encode()
     stamp = f"{mujoco.__version__}|{lib}|{cc}|{' '.join(_FLAGS)}|{sys.platform}"
     key = hashlib.sha256(source + stamp.encode()).hexdigest()[:16]
-    target = _cache_dir() / f"loop-{key}.so"
-    if target.is_file():
-        return target
-    if shutil.which(cc) is None:
+    target = _private_folder() / f"loop-{key}.so"
+    if _is_ours(target):
+        return _open(target)
+    if shutil.which(argv[0]) is None:
         raise NativeUnavailable(f"no C compiler ({cc!r}) on PATH to build the native loop; "
                                 "install one or set sim.backend=python")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}-", suffix=".so", dir=target.parent)
     os.close(fd)
     generated = tempfile.mkdtemp(dir=target.parent)  # run.h, written from layout.py
     (Path(generated) / "run.h").write_text(layout.header())
-    cmd = [cc, *_FLAGS, "-I", str(include), "-I", generated, "-I", str(_HERE), *map(str, _SOURCES[:2]), "-o", tmp,
-           str(lib), f"-Wl,-rpath,{lib.parent}", "-lm"]
+    cmd = [*argv, *_FLAGS, "-I", str(include), "-I", generated, "-I", str(_HERE), *map(str, _SOURCES[:2]),
+           "-o", tmp, str(lib), f"-Wl,-rpath,{lib.parent}", "-lm"]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
-            raise NativeUnavailable(f"building the native loop failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
-        os.replace(tmp, target)  # atomic: concurrent builders (Dask workers) race harmlessly
+            raise NativeUnavailable(f"building the native loop failed ({shlex.join(cmd)}):\n{proc.stderr.strip()}")
+        if not os.path.isfile(tmp) or os.path.getsize(tmp) == 0:
+            raise NativeUnavailable(f"the compiler {cc!r} succeeded but wrote no library (to {tmp}); "
+                                    "set CC to a C compiler that links shared libraries, or sim.backend=python")
+        os.chmod(tmp, 0o700)
+        with open(tmp, "rb") as f:  # complete and on disk before it gets a name, then a digest
+            digest = hashlib.sha256(f.read()).hexdigest()
+            os.fsync(f.fileno())
+        try:
+            handle = ctypes.CDLL(tmp)  # the bytes just hashed; what does not load is not cached
+        except OSError as exc:
+            raise NativeUnavailable(f"the compiler {cc!r} wrote a library that does not load ({exc}); "
+                                    "set CC to a working C compiler, or sim.backend=python") from None
+        os.replace(tmp, target)  # library first, then its digest: a reader between the two rebuilds
+        _write_atomic(_digest_file(target), f"{digest}  {target.name}\n")
+        _fsync_dir(target.parent)
+        return handle
     finally:
         shutil.rmtree(generated, ignore_errors=True)
         if os.path.exists(tmp):
             os.unlink(tmp)
-    return target
 
 
 def check_layout(lib: ctypes.CDLL, expected: list[tuple[str, int, int, int]]) -> None:
@@ -125,18 +244,13 @@ def load() -> ctypes.CDLL:
     if _ERROR is not None:
         raise _ERROR
     try:
-        path = _build()
+        lib = _library()
     except NativeUnavailable as exc:
         _ERROR = exc
         raise
     except OSError as exc:  # e.g. a cache folder that cannot be written
         _ERROR = NativeUnavailable(f"building the native loop in {_cache_dir()} failed ({exc}); "
                                    "set TWOARM_MJ_CACHE to a writable folder, or sim.backend=python")
-        raise _ERROR from None
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as exc:  # a cached build that does not load
-        _ERROR = NativeUnavailable(f"loading the native loop {path} failed: {exc}")
         raise _ERROR from None
     lib.tm_nfield.restype = ctypes.c_int
     lib.tm_field.restype = ctypes.c_char_p

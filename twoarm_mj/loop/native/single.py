@@ -1,4 +1,4 @@
-"""One run on the compiled loop: ``tm_run_steps`` window by window, into the reference's trace."""
+"""One run on the compiled loop: ``tm_run_steps`` window by window, into the reference's rows."""
 
 from __future__ import annotations
 
@@ -9,9 +9,7 @@ import numpy as np
 import twoarm_mj.loop.native.layout as layout
 from twoarm_mj.loop.native.build import fill, load, ptr
 
-__all__ = ["run_single", "window_inputs", "apply_inputs"]
-
-_WINDOW = 4000  # steps per C call: a few ms, so that Ctrl-C and progress are seen soon
+__all__ = ["NativeLoop", "window_inputs", "apply_inputs"]
 
 
 def window_inputs(win, disturbed: bool) -> tuple[list, tuple]:
@@ -29,24 +27,27 @@ def apply_inputs(r: layout.Run, pointers: tuple) -> None:
     i.k0, i.times, i.q_des, i.qd_des, i.qdd_des, i.dist_b, i.dist_a, i.noise = pointers
 
 
-def run_single(p, d, rows: np.ndarray, stop, fill_window, progress, every: int) -> None:
-    """:func:`~twoarm_mj.loop.reference.run_reference`'s contract, run by loop.c."""
-    lib = load()
-    r = layout.Run()
-    cdata = None if p.controller_model is None else p.initial_data(p.controller_model)
-    fill(r, p, cdata)
-    disturbed = bool(p.cfg.disturbance.leader or p.cfg.disturbance.follower)
-    m_ptr, d_ptr, r_ref = p.model._address, d._address, ctypes.byref(r)
-    for win in p.windows(_WINDOW):
-        fill_window(win)
-        keep, pointers = window_inputs(win, disturbed)  # noqa: F841 - keep: alive for the C call
-        apply_inputs(r, pointers)
-        r.inp.rows = ptr(rows[win.k0:])
-        k1 = win.k0 + len(win.times)
-        code = lib.tm_run_steps(m_ptr, d_ptr, r_ref, k1)
-        stop.done = r.res.done
+class NativeLoop:
+    """:class:`~twoarm_mj.loop.reference.ReferenceLoop`'s contract, run by loop.c."""
+
+    window = 4000  # steps per C call: a few ms, so that Ctrl-C and progress are seen soon
+
+    def __init__(self, p, d):
+        self.lib, self.p, self.d = load(), p, d
+        self.r = layout.Run()
+        self.cdata = None if p.controller_model is None else p.initial_data(p.controller_model)
+        fill(self.r, p, self.cdata)
+        self.disturbed = bool(p.cfg.disturbance.leader or p.cfg.disturbance.follower)
+
+    def run_window(self, win, rows: np.ndarray, stop) -> bool:
+        keep, pointers = window_inputs(win, self.disturbed)  # noqa: F841 - keep: alive for the C call
+        apply_inputs(self.r, pointers)
+        self.r.inp.rows = ptr(rows)
+        try:
+            code = self.lib.tm_run_steps(self.p.model._address, self.d._address, ctypes.byref(self.r),
+                                         win.k0 + len(win.times))
+        finally:
+            stop.done = self.r.res.done  # also when Ctrl-C arrives as the call returns
         if code:
-            stop.code, stop.value = code, r.res.value
-            return
-        if progress is not None and k1 < p.steps and k1 // every > win.k0 // every:
-            progress(stop.done, p.steps)
+            stop.code, stop.value = code, self.r.res.value
+        return bool(code)

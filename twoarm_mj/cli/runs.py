@@ -1,0 +1,133 @@
+"""`twoarm-mj run`, `figures` and `analyze`: one config, the paper's four, the stability test."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from twoarm_mj.cli.app import LazyProgress, app, guard, say
+from twoarm_mj.cli.tables import out, print_constants, print_stability, print_summary
+from twoarm_mj.errors import ConfigError
+from twoarm_mj.model.loading import load_config
+
+@app.command()
+def run(
+    config: Path = typer.Argument(..., help="YAML config, e.g. configs/fig3_critical.yaml"),
+    out_dir: Optional[Path] = typer.Option(None, "--out", help=(
+        "run folder [default: runs/<config stem>/, or runs/<config stem>-<hash of the --set overrides>/]")),
+    sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
+    no_recording: bool = typer.Option(False, "--no-recording", help="skip recording.rrd"),
+    plot: bool = typer.Option(False, "--plot", help="also write plot.png (the paper's figure layout)"),
+    force: bool = typer.Option(False, "--force", help="replace an existing run folder"),
+) -> None:
+    """Simulate one config and write its run folder (Ctrl-C stops it and keeps what ran)."""
+
+    def body() -> None:
+        from twoarm_mj.io.rundir import RunFolder, run_folder
+        from twoarm_mj.io.safety import Interrupts
+        from twoarm_mj.loop import Simulation
+
+        cfg = load_config(config, sets or [])
+        target = out_dir if out_dir is not None else run_folder(Path("runs"), config, sets or [])
+        sim = Simulation(cfg)
+        with Interrupts(say, "stopping the run and saving the steps done") as interrupts, \
+                RunFolder(target, force=force, recording=not no_recording, plot=plot, steps=sim.steps, say=say) as folder:
+            bar = LazyProgress(f"simulating {config.name}")  # the folder is checked and locked: now simulate
+            try:
+                result = sim.run(progress=bar, writer=folder.trace_writer(), stop_requested=lambda: interrupts.requested)
+            finally:
+                bar.close()
+            summary = folder.finish(result)
+        print_summary(summary, target)
+        if result.interrupted or interrupts.requested:
+            what = f"the {summary.steps} steps done are" if result.interrupted else "the finished run is"
+            typer.echo(f"interrupted: {what} saved in {target}", err=True)
+            raise typer.Exit(130)
+
+    guard(body)
+
+
+@app.command()
+def figures(
+    out_dir: Path = typer.Option(Path("figures"), "--out", help="where the PNGs go"),
+    runs_dir: Path = typer.Option(Path("runs"), "--runs", help="run folders to reuse or write"),
+    configs_dir: Path = typer.Option(Path("configs"), "--configs", help="folder holding the paper's fig*.yaml"),
+    sets: Optional[List[str]] = typer.Option(None, "--set", help=(
+        "override a key of all four configs, e.g. a law of your own (repeatable)")),
+    force: bool = typer.Option(False, "--force", help="replace run folders that hold other runs"),
+) -> None:
+    """Write fig2.png ... fig5.png (the paper's Figs. 2-5) and compare.png, running what is missing."""
+
+    def body() -> None:
+        from twoarm_mj.io.figures import PAPER_FIGURES, compare_figure, run_figure, save
+        from twoarm_mj.io.ownership import check_overwritable, write_marker
+        from twoarm_mj.io.rundir import run_folder, run_or_reuse
+        from twoarm_mj.io.safety import Interrupts, locked
+
+        paths = {key: configs_dir / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
+        missing = [f"--configs: '{p}' does not exist (run from the repository root or pass --configs)"
+                   for p in paths.values() if not p.is_file()]
+        if missing:
+            raise ConfigError(missing)
+        names = [f"{key}.png" for key in PAPER_FIGURES] + ["compare.png"]
+        configs = {key: load_config(paths[key], sets or []) for key in PAPER_FIGURES}  # all checked first
+        check_overwritable(out_dir, "figures", names)  # before any simulation
+        with Interrupts(say, "saving the run under way, then stopping") as interrupts, locked(out_dir):
+            out_dir.mkdir(parents=True, exist_ok=True)
+            write_marker(out_dir, "figures", names)
+            panels = []
+            for key, (stem, title) in PAPER_FIGURES.items():
+                stored, reused = run_or_reuse(configs[key], run_folder(runs_dir, paths[key], sets or []), force=force,
+                                              stop_requested=lambda: interrupts.requested)
+                if interrupts.requested:
+                    typer.echo(f"interrupted: {stored.path} saved; the figures were not all drawn", err=True)
+                    raise typer.Exit(130)
+                save(run_figure(stored.trace, stored.summary, stored.config, title), out_dir / f"{key}.png")
+                panels.append((title, stored.trace, stored.summary))
+                out.print(f"{key}.png  {stem}: {stored.summary.verdict} "
+                          f"({'reused' if reused else 'simulated'} {stored.path})", markup=False, highlight=False)
+            save(compare_figure(panels), out_dir / "compare.png")
+        out.print(f"compare.png; figures in {out_dir}/", markup=False)
+
+    guard(body)
+
+
+@app.command()
+def analyze(
+    target: Path = typer.Argument(..., help="a config (.yaml) or a run folder"),
+    runs_dir: Path = typer.Option(Path("runs"), "--runs", help="where a config's run is reused or written"),
+    sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key of the config (repeatable)"),
+    force: bool = typer.Option(False, "--force", help="replace a run folder that holds another run"),
+) -> None:
+    """The stability test of Section 5 for a run: constants, condition, prediction, physics."""
+
+    def body() -> None:
+        from twoarm_mj.analysis.evaluate import evaluate
+        from twoarm_mj.analysis.lyapunov import gain_constants
+        from twoarm_mj.io.rundir import read_run, run_folder, run_or_reuse
+        from twoarm_mj.laws import builtin_laws
+        from twoarm_mj.loop.result import RunResult
+
+        if target.is_dir():
+            stored = read_run(target)
+        else:
+            cfg = load_config(target, sets or [])
+            if builtin_laws(cfg):  # the constants of the test, from the gains alone, before any simulation
+                print_constants(gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp]))
+            stored, reused = run_or_reuse(cfg, run_folder(runs_dir, target, sets or []), force=force)
+            out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
+        stab = stored.summary.stability
+        if stab is None:  # a run folder from before the analysis existed
+            result = RunResult(stored.config, stored.trace, None, stored.summary.wall_time)
+            stab = evaluate(result).stability.to_dict()
+        if target.is_dir() and stab.get("applies") is not False:
+            from twoarm_mj.analysis.lyapunov import GainConstants
+
+            print_constants(GainConstants(**{k: stab[k] for k in GainConstants.__dataclass_fields__}))
+        if stab.get("applies") is False:
+            print_summary(stored.summary, stored.path)
+        print_stability(stab)
+
+    guard(body)
