@@ -1,8 +1,9 @@
 # Theorem 2 (persistent, bounded disturbances): a sinusoid on the leader's joints and
-# seeded sample-and-hold noise on the follower's, for the whole run. The condition
-# lambda_2 < Lambda_2 holds, so the theorem predicts that ||z|| ends inside the bound
-# sqrt(alpha_2 / alpha_1) r (Eq. 35); the run stays far inside it (the bound is a worst case).
-# The scene is the ten-times-heavier one of disturbed_vanishing.yaml, for the same reason.
+# seeded sample-and-hold noise on the follower's, for the whole run, in the ten-times-heavier
+# scene of disturbed_vanishing.yaml with the decoupled law. The run stays close to its
+# desired motion. `twoarm-mj analyze` checks both certificates against it (README, stability
+# analysis); sweeps/heavy_near.yaml starts this scene near its desired motion, where the
+# semidefinite certificate's region holds the initial error.
 sim:
   duration: 3.0
 leader:

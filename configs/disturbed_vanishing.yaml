@@ -1,12 +1,9 @@
 # Theorem 1 (finite-energy disturbances): a decaying step on the leader's joints and a short
-# pulse on the follower's. The condition lambda_2 < Lambda_2 holds here, so the theorem
-# predicts X, Y -> 0, and the run converges.
-#
-# Why not the paper's own scene: Lambda_2 can never exceed 1/2, while the coupling
-# H_b*^-1 J_g^T F alone makes lambda_2 about 1 with Table 1's masses (and the paper law's
-# K_pp J_g (K_db E' + K_pb E) makes it 40 or more). Arms and object ten times heavier
-# (industrial scale), with the decoupled law, bring lambda_2 down to about 0.1 + what the
-# disturbances add: a scene where the sufficient condition can certify anything at all.
+# pulse on the follower's, in a scene with arms and object ten times heavier (industrial
+# scale) and the decoupled law. The run converges. The paper's test, made sound, cannot say
+# so: the region its argument needs (V <= V(z0), with F0 = 32 N) reaches states where the
+# follower's law blows up. The semidefinite certificate proves the linearisation locally
+# stable; `twoarm-mj analyze` prints both (README, stability analysis).
 sim:
   duration: 3.0
 leader:

@@ -137,17 +137,19 @@ def test_an_internal_error_exits_1_without_a_traceback(tmp_path, root, monkeypat
     assert "Traceback" not in res.stderr and not (tmp_path / "x").exists()
 
 
-def test_analyze_prints_constants_test_and_physics_and_the_summary_has_them(tmp_path, root):
-    res = invoke("analyze", root / "configs/disturbed_vanishing.yaml", "--runs", tmp_path)
+def test_analyze_prints_both_certificates_with_their_regions_and_the_summary_has_them(tmp_path, root):
+    res = invoke("analyze", root / "configs/fig3_critical.yaml", "--runs", tmp_path)
     assert res.exit_code == 0, res.output
-    for text in ("Lambda_2", "lambda_2 (from the run)", "holds", "Theorem 1", "finite_energy", "agree"):
-        assert text in res.stdout
-    summary = json.loads((tmp_path / "disturbed_vanishing" / "summary.json").read_text())
-    stab = summary["stability"]
-    for key in ("lambda_c", "lambda_g", "lambda_mc", "lambda_3", "Lambda_2", "lambda_2", "condition_holds",
-                "theorem", "predicted", "observed", "ultimate_bound"):
-        assert key in stab
-    assert stab["condition_holds"] and stab["theorem"] == 1 and stab["ultimate_bound"] is None
+    for text in ("Lambda_2", "region", "V(z) <= V(z0)", "lambda_2, SI", "best units", "no units certify",
+                 "along this run", "never a certificate", "the semidefinite certificate", "decay rate", "agree"):
+        assert text in res.stdout, text
+    stab = json.loads((tmp_path / "fig3_critical" / "summary.json").read_text())["stability"]
+    paper, sdp = stab["paper"], stab["sdp"]
+    # Fig. 3: the paper's test fails in SI and in every choice of units; the SDP proves local stability
+    assert not paper["holds"] and not paper["best_holds"] and paper["no_units_bound"] >= 1
+    assert paper["lambda_2"] > paper["threshold"] and paper["predicted"].startswith("none")
+    assert sdp["certified"] and sdp["decay_rate"] > 0 and sdp["samples"] >= 2
+    assert stab["along_run"]["lambda_2_along_run"] < paper["lambda_2"], "the along-run ratio is a lower bound"
     # the same analysis from the run folder, without simulating again
-    again = invoke("analyze", tmp_path / "disturbed_vanishing")
-    assert again.exit_code == 0 and f"{stab['lambda_2']:.4g}" in again.stdout
+    again = invoke("analyze", tmp_path / "fig3_critical")
+    assert again.exit_code == 0 and f"decay rate {sdp['decay_rate']:.4g}" in again.stdout

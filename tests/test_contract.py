@@ -75,6 +75,8 @@ def test_every_config_on_every_loop_keeps_the_contract(path, loop):
         ref = run_file(path, ("sim.backend=python",)).trace.data
         a = result.trace.data
         assert a.shape == ref.shape
+        if s.verdict == "diverged":  # a blow-up's last steps amplify rounding (test_native.py, BLOWUP)
+            a, ref = a[:-20], ref[:-20]
         assert np.nanmax(np.abs(a - ref) / np.maximum(np.nanmax(np.abs(ref), axis=0), 1.0)) < 1e-10
 
 
@@ -90,7 +92,8 @@ def test_every_sweep_validates_and_a_sample_of_its_points_keeps_the_contract(pat
         short = [c.model_copy(update={"sim": c.sim.model_copy(update={"duration": 0.3, "backend": Backend(loop)})})
                  for c in sample]
         payload = [c.model_dump(mode="json") for c in short]
-        first, again = run_chunk(payload)[0], run_chunk(payload)[0]
+        # the loops' contract; the certificates, computed from the config alone, are test_certificates.py's
+        first, again = run_chunk(payload, certificates=False)[0], run_chunk(payload, certificates=False)[0]
         for a, b in zip(first, again):
             assert {k: v for k, v in a.items() if k != "wall_time"} == {k: v for k, v in b.items() if k != "wall_time"}
         rows[loop] = first
@@ -99,6 +102,6 @@ def test_every_sweep_validates_and_a_sample_of_its_points_keeps_the_contract(pat
         for k, v in p.items():
             if isinstance(v, float) and k != "wall_time":
                 assert math.isclose(v, n[k], rel_tol=1e-9, abs_tol=1e-12) or (math.isnan(v) and math.isnan(n[k])), k
-                assert math.isfinite(v) or k in ("lambda_2",), k
+                assert math.isfinite(v), k
             elif k not in ("wall_time", "backend"):
                 assert v == n[k], k

@@ -30,7 +30,12 @@ def test_the_examples_run_through_run_and_write_a_complete_folder(tmp_path):
         assert res.exit_code == 0, res.output
         summary = json.loads((out / "summary.json").read_text())
         assert summary["verdict"] == "converged" and summary["backend"] == "python"
-        assert summary["stability"]["applies"] is False and "not applied" in summary["stability"]["reason"]
+        stab = summary["stability"]
+        if name == "integral_force":  # a law with a state of its own: Q is not a function of (t, X, Y)
+            assert stab["applies"] is False and "keeps a state of its own" in stab["reason"]
+        else:  # a stateless law of your own gets both certificates, by finite differences
+            assert {"paper", "sdp"} <= stab.keys() and "along_run" not in stab
+            assert stab["paper"]["holds"] is False and isinstance(stab["sdp"]["certified"], bool)
         assert (out / "recording.rrd").stat().st_size > 100_000
 
 
@@ -71,7 +76,13 @@ def test_analyze_says_which_parts_apply_to_a_law_of_your_own(tmp_path):
     res = runner.invoke(cli.app, ["analyze", "examples/impedance_follower.yaml", "--runs", str(tmp_path),
                                   "--set", "sim.duration=0.5"])
     assert res.exit_code == 0, res.output
-    assert "not applied" in res.stdout and "verdict" in res.stdout and "Lambda_2" not in res.stdout
+    assert "the semidefinite certificate" in res.stdout and "the paper's test" in res.stdout
+    assert "along this run" not in res.stdout, "the along-run diagnostic needs a built-in law's closed loop"
+    res = runner.invoke(cli.app, ["analyze", "examples/integral_force.yaml", "--runs", str(tmp_path),
+                                  "--set", "sim.duration=0.5"])
+    assert res.exit_code == 0, res.output
+    assert "not applied" in res.stdout and "keeps a state of its own" in res.stdout and "verdict" in res.stdout
+    assert "semidefinite" not in res.stdout
 
 
 @pytest.mark.parametrize("engine", ["local", "dask"])

@@ -128,9 +128,9 @@ def test_ctrl_c_while_analysing_still_saves_the_finished_run(tmp_path, root, mon
 
     real = rundir.evaluate
 
-    def interrupted_evaluate(result):
+    def interrupted_evaluate(result, **kwargs):
         os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C after the loop, while analysing
-        return real(result)
+        return real(result, **kwargs)
 
     monkeypatch.setattr(rundir, "evaluate", interrupted_evaluate)
     out = tmp_path / "r"
@@ -148,10 +148,10 @@ def test_a_second_ctrl_c_while_saving_stops_at_once_and_keeps_the_old_run(tmp_pa
     before = (out / "trace.parquet").read_bytes()
     real = rundir.evaluate
 
-    def twice(result):
+    def twice(result, **kwargs):
         os.kill(os.getpid(), signal.SIGINT)
         os.kill(os.getpid(), signal.SIGINT)
-        return real(result)
+        return real(result, **kwargs)
 
     monkeypatch.setattr(rundir, "evaluate", twice)
     res = runner.invoke(cli.app, [*args, "--force", "--set", "follower.kd=20"])
@@ -263,9 +263,11 @@ def test_resume_refuses_chunks_that_another_code_ran(tmp_path, root, monkeypatch
 
 
 def _peak_rss_mb(args) -> tuple[float, subprocess.CompletedProcess]:
-    code = ("import resource, runpy, sys; sys.argv = ['twoarm-mj', *sys.argv[1:]]\n"
+    # VmHWM, the process's own high-water mark: ru_maxrss would start at the forking parent's size
+    code = ("import runpy, sys; sys.argv = ['twoarm-mj', *sys.argv[1:]]\n"
             "try:\n    runpy.run_module('twoarm_mj', run_name='__main__')\n"
-            "finally:\n    print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)")
+            "finally:\n    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+            "    print('PEAK', hwm.split()[1], file=sys.stderr)")
     proc = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, timeout=300)
     peak = [line for line in proc.stderr.splitlines() if line.startswith("PEAK")][-1]
     return int(peak.split()[1]) / 1024, proc
@@ -274,15 +276,15 @@ def _peak_rss_mb(args) -> tuple[float, subprocess.CompletedProcess]:
 def test_a_run_streams_its_trace_so_memory_does_not_grow_with_its_length(tmp_path, root):
     """(bench/memory.py measures the 600-s run: about 220 MB.)"""
     peaks = {}
-    for seconds in (2, 60):
+    for seconds in (20, 120):  # both beyond one row group, so pyarrow's reader buffers are there in both
         peaks[seconds], proc = _peak_rss_mb(["run", root / "configs/fig3_critical.yaml", "--out",
                                              tmp_path / f"r{seconds}", "--set", f"sim.duration={seconds}",
                                              "--no-recording"])
         assert proc.returncode == 0, proc.stderr
-    assert read_run(tmp_path / "r60").summary.steps == 120_000
-    # 60 s is 118 000 rows more: about 50 MB as a trace in memory; streamed, the peak stays put
-    assert peaks[60] - peaks[2] < 40, peaks
-    assert peaks[60] < 400, peaks
+    assert read_run(tmp_path / "r120").summary.steps == 240_000
+    # 120 s is 200 000 rows more: about 80 MB as a trace in memory; streamed, the peak stays put
+    assert peaks[120] - peaks[20] < 40, peaks
+    assert peaks[120] < 400, peaks
 
 
 @pytest.mark.parametrize("duration,message", [
@@ -361,7 +363,8 @@ def test_when_every_dask_worker_dies_the_sweep_stops_naming_them_and_resume_cont
         w = worker()
         sweep = tmp_path / "s.yaml"
         sweep.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"), "set": ["sim.duration=3"],
-                                         "grid": {"follower.kd": list(range(20, 80, 5))}, "chunk": 1}))
+                                         "grid": {"follower.kd": list(range(20, 80, 5))}, "chunk": 1,
+                                         "certificates": False}))  # the physics alone: this is about workers
         out = tmp_path / "o"
         proc = _cli("sweep", sweep, "--out", out, "--engine", "dask", "--address", address, "--worker-timeout", "3")
         _wait_for(lambda: len(list((out / "chunks").glob("chunk-*.parquet"))) >= 1, timeout=120)

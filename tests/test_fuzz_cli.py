@@ -45,9 +45,11 @@ mutation = st.one_of(
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(config=st.sampled_from(CONFIGS), mutations=st.lists(mutation, max_size=3))
-def test_random_input_gives_exit_0_or_2_with_a_message_and_never_a_traceback(tmp_path, config, mutations):
+@given(config=st.sampled_from(CONFIGS), mutations=st.lists(mutation, max_size=3), certificates=st.booleans())
+def test_random_input_gives_exit_0_or_2_with_a_message_and_never_a_traceback(tmp_path, config, mutations,
+                                                                              certificates):
     args = ["run", str(config), "--out", str(tmp_path / f"run{next(_counter)}"), "--no-recording"]
+    args += [] if certificates else ["--no-certificates"]  # half of them through the certificates too
     for m in mutations:
         args += ["--set", m]
     # keep every example short: a few control steps at the physics' own rate

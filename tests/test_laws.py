@@ -42,8 +42,11 @@ def test_the_built_in_laws_are_eqs_8_and_16(law):
         s.tau_leader = ComputedTorque(kpb, kdb).torque(s)
         np.testing.assert_allclose(s.tau_leader, s.H_b @ u_b + s.C_b, rtol=1e-12)
         react = np.linalg.solve(s.H_b, s.J_g.T @ s.F)
-        a_ff = s.J_g @ react if law == "paper" else s.J_g @ (u_b + react) + s.J_g_dot @ s.qd_b
-        x_acc = (-kdf * s.F_dot - kpf * s.F) / s.kpp + a_ff - s.J_a_dot @ s.qd_a
+        if law == "paper":  # cancels only J_a' q_a''s part from F': J_a' J_a^-1 K_pp^-1 F'
+            a_ff, c = s.J_g @ react, s.J_a_dot @ np.linalg.solve(s.J_a, s.F_dot / s.kpp)
+        else:  # cancels all of J_a' q_a'
+            a_ff, c = s.J_g @ (u_b + react) + s.J_g_dot @ s.qd_b, s.J_a_dot @ s.qd_a
+        x_acc = (-kdf * s.F_dot - kpf * s.F) / s.kpp + a_ff - c
         ref = s.H_a @ np.linalg.solve(s.J_a, x_acc) + s.J_a.T @ s.F + s.C_a
         np.testing.assert_allclose(DirectForce(kpf, kdf, law).torque(s), ref, rtol=1e-9, atol=1e-9)
 
@@ -112,7 +115,8 @@ def test_decoupled_error_is_the_first_order_zero_order_hold():
 
 
 def test_paper_law_closes_the_loop_of_eq17_along_the_trace():
-    """F'' + K_df F' + K_pf F = -K_pp (J_g u_b + J_g' q_b') (docs/control-laws.md)."""
+    """F'' + K_df F' + K_pf F = -K_pp (J_g u_b + J_g' q_b' - J_a' J_a^-1 J_g q_b') (Eq. 17,
+    docs/control-laws.md)."""
     cfg = load_config(None, ["follower.law=paper", "sim.duration=1.2"])
     trace = simulate(cfg).trace
     model = build_model(cfg)
@@ -135,8 +139,13 @@ def test_paper_law_closes_the_loop_of_eq17_along_the_trace():
         J_g = np.vstack([jp[:2], jr[2:]])[:, ix.dof_b]
         mujoco.mj_jacDot(model, data, jp, jr, data.site_xpos[ix.site_grasp], ix.body_grasp)
         Jd_g = np.vstack([jp[:2], jr[2:]])[:, ix.dof_b]
+        mujoco.mj_jacSite(model, data, jp, jr, ix.site_ee_a)
+        J_a = np.vstack([jp[:2], jr[2:]])[:, ix.dof_a]
+        mujoco.mj_jacDot(model, data, jp, jr, data.site_xpos[ix.site_ee_a], ix.body_ee_a)
+        Jd_a = np.vstack([jp[:2], jr[2:]])[:, ix.dof_a]
+        q_bd = trace["leader_qd"][k]
         u_b = qdd_des[k] - kdb * trace["error_dot"][k] - kpb * trace["error"][k]
-        rhs = -kpp * (J_g @ u_b + Jd_g @ trace["leader_qd"][k])
+        rhs = -kpp * (J_g @ u_b + Jd_g @ q_bd - Jd_a @ np.linalg.solve(J_a, J_g @ q_bd))
         lhs = Fdd[k] + kdf * Fd[k] + kpf * F[k]
         residual.append(np.abs(lhs - rhs).max())
         scale.append(np.abs(kpf * F[k]).max())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -87,7 +89,7 @@ def test_the_verdict_is_marked_where_the_run_diverged(tmp_path):
     assert "diverged" in str(text) and summary.reason[:30] in str(text)
 
 
-def test_the_recording_carries_V_and_z_and_the_bound_of_theorem_2(tmp_path):
+def test_the_recording_carries_V_beside_the_certified_level(tmp_path):
     result = run_config("disturbed_persistent")
     ev = evaluate(result)
     write_recording(result, ev, tmp_path / "r.rrd")
@@ -96,4 +98,10 @@ def test_the_recording_carries_V_and_z_and_the_bound_of_theorem_2(tmp_path):
     np.testing.assert_array_equal(V.ravel(), ev.V)
     _, z = column(entities["/stability/z"], "Scalars:scalars")
     np.testing.assert_array_equal(z[:, 0], ev.z_norm)
-    assert ev.stability.ultimate_bound is not None and (z[:, 1] == ev.stability.ultimate_bound).all()
+    sdp = ev.stability["sdp"]
+    _, V_sdp = column(entities["/stability/V_sdp"], "Scalars:scalars")
+    assert sdp["level"] is not None and V_sdp.shape == (len(ev.rows), 2)
+    np.testing.assert_array_equal(V_sdp[:, 0], ev.V_sdp)
+    assert (V_sdp[:, 1] == sdp["level"]).all()
+    assert math.isclose(V_sdp[0, 0], sdp["initial_level"], rel_tol=1e-12), "the run starts at V(z0)"
+    assert math.isclose(V_sdp[:, 0].max(), sdp["max_level"], rel_tol=1e-9)

@@ -44,7 +44,7 @@ def test_a_sweep_point_equals_its_single_run_bit_for_bit(backend):
             ["actuation.follower_torque_limit=[100, 60, 12]", "actuation.leader_torque_limit=[100, 50, 12]"],
             ["sim.integrator=Euler", "sim.control_period=0.001", "follower.law=decoupled", "sim.duration=0.5"]]
     cfgs = [load_config(None, ["sim.duration=0.8", *s, f"sim.backend={backend}"]) for s in sets]
-    rows, _ = run_chunk([c.model_dump(mode="json") for c in cfgs])
+    rows, _ = run_chunk([c.model_dump(mode="json") for c in cfgs], certificates=False)  # the summaries' part
     for cfg, b in zip(cfgs, rows):
         s = summarize(simulate(cfg))
         assert b["backend"] == s.backend == backend
@@ -80,11 +80,12 @@ def test_random_points_are_seeded_and_inside_their_ranges(root):
     assert (100 <= kp).all() and (kp <= 900).all() and (0.1 <= mass).all() and (mass <= 10).all()
 
 
-def _sweep_file(tmp_path, root, chunk=3):
+def _sweep_file(tmp_path, root, chunk=3, certificates=False):
+    """Six points; without certificates unless asked (tests of the sweep's mechanics)."""
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"), "set": ["sim.duration=0.3"],
                                     "grid": {"follower.kp": [100, 900], "follower.kd": [20, 60, 120]},
-                                    "chunk": chunk}, sort_keys=False))
+                                    "chunk": chunk, "certificates": certificates}, sort_keys=False))
     return path
 
 
@@ -129,11 +130,13 @@ def test_decimated_traces_only_when_asked_and_equal_to_the_single_run(tmp_path, 
 
 def test_the_dask_engine_gives_the_local_engines_results(tmp_path, root):
     pytest.importorskip("dask.distributed")
-    sweep = _sweep_file(tmp_path, root, chunk=2)
+    sweep = _sweep_file(tmp_path, root, chunk=2, certificates=True)  # the certificates' columns too
     for engine in ("local", "dask"):
         res = runner.invoke(cli.app, ["sweep", str(sweep), "--out", str(tmp_path / engine), "--engine", engine])
         assert res.exit_code == 0, res.output
     assert _results(tmp_path / "dask").equals(_results(tmp_path / "local"))
+    certified = _results(tmp_path / "local").column("sdp_certified").to_pylist()
+    assert set(certified) <= {True, False} and True in certified, "every row carries the SDP's verdict"
 
 
 @pytest.mark.parametrize("content,message", [
@@ -153,13 +156,25 @@ def test_bad_sweep_files_exit_2_with_the_problem(tmp_path, root, content, messag
     assert not (tmp_path / "o").exists()
 
 
-def test_streamed_lambda_2_equals_the_single_run_analysis():
+def test_streamed_certificate_checks_equal_the_single_run_analysis():
+    """The compiled batch streams V = z^T P z's maximum; a single run reads it from its trace."""
     from twoarm_mj.analysis.evaluate import evaluate
+    from twoarm_mj.sweep.engines import ROW_FIELDS
 
     sets = [["follower.law=decoupled", *HEAVY], ["follower.law=decoupled", *HEAVY,
-                                                 "disturbance.leader=[{kind: sine, amplitude: [5, 2, 1], frequency: 2}]"]]
+                                                 "disturbance.leader=[{kind: sine, amplitude: [5, 2, 1], frequency: 2}]"],
+            ["leader.kd=30", "follower.kd=30"]]
     cfgs = [load_config(None, [*s, "sim.duration=0.8"]) for s in sets]
     rows, _ = run_chunk([c.model_dump(mode="json") for c in cfgs])
     for cfg, row in zip(cfgs, rows):
-        assert row["backend"] == "native"
-        assert math.isclose(row["lambda_2"], evaluate(simulate(cfg)).stability.lambda_2, rel_tol=1e-9)
+        assert row["backend"] == "native" and row["sdp_max_level"] is not None
+        stab = evaluate(simulate(cfg)).stability
+        assert math.isclose(row["sdp_max_level"], stab["sdp"]["max_level"], rel_tol=1e-9)
+        for column, section, key in ROW_FIELDS:
+            value = stab[section][key]
+            if isinstance(value, float):
+                assert math.isclose(row[column], value, rel_tol=1e-9) if math.isfinite(value) else row[column] is None
+            else:
+                assert row[column] == value, column
+    names = [c.lower() for c in rows[0]]
+    assert len(names) == len(set(names)), "no two columns differ only in case (DuckDB folds them)"

@@ -54,3 +54,15 @@ class CountingLeader:
         self.steps += 1
         u = s.qdd_des - 60.0 * s.E_dot - 900.0 * s.E
         return s.H_b @ u + s.C_b
+
+
+class MyDecoupled:
+    """The built-in decoupled follower wrapped as a law of one's own (stateless: no reset)."""
+
+    def __init__(self, kp, kd):
+        from twoarm_mj.laws.direct_force import DirectForce
+
+        self.law = DirectForce(kp, kd, "decoupled")
+
+    def torque(self, s):
+        return self.law.torque(s)

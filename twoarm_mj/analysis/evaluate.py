@@ -1,12 +1,13 @@
-"""A run's evaluation: the summary metrics plus the stability test of Section 5.
+"""A run's evaluation: the summary metrics, and the stability report of Section 5 and beyond.
 
 :func:`evaluate` is what every run folder's ``summary.json`` holds, computed chunk by chunk of
-the trace so that its memory does not grow with the run. The V(t) and ||z(t)|| series it
-returns go into the recording, every row of a run of up to MAX_SAMPLES rows and evenly
-decimated beyond (:func:`sample_rows`). The metrics and V (Eq. 21, a function of X, Y and the
-gains alone) hold for any law; the test of Section 5 needs Q(t, 0, 0), which the built-in
-laws' closed loops give (Eqs. 10, 17), so a law of your own gets the metrics and V, and a
-``stability`` section that says the test was not applied.
+the trace so that its memory does not grow with the run: the summary
+(:mod:`~twoarm_mj.analysis.metrics`) and the stability report
+(:mod:`~twoarm_mj.analysis.stability`: the config's certificates, checked against the run). The
+V(t), ||z(t)|| and V_P(t) series go into the recording, every row of a run of up to
+MAX_SAMPLES rows and evenly decimated beyond (:func:`sample_rows`). Everything holds for any
+law, but the along-run diagnostics, whose Q(t, 0, 0) comes from the built-in laws' closed loops
+(Eqs. 10, 17).
 """
 
 from __future__ import annotations
@@ -16,13 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twoarm_mj.analysis.certificates import Certificates, certify
 from twoarm_mj.analysis.error_system import reconstruct_chunks, state
-from twoarm_mj.analysis.lyapunov import Along, Stability, conclude, gain_constants, lyapunov
+from twoarm_mj.analysis.lyapunov import Along, lyapunov
 from twoarm_mj.analysis.metrics import Summary, summarize
+from twoarm_mj.analysis.stability import quadratic_maxima, report
 from twoarm_mj.laws import builtin_laws
 from twoarm_mj.loop.result import RunResult
 from twoarm_mj.loop.trace import Trace
-from twoarm_mj.model.disturbance import kind_of
 
 __all__ = ["Evaluation", "evaluate", "sample_rows", "MAX_SAMPLES"]
 
@@ -39,48 +41,58 @@ def sample_rows(n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """summary (with its ``stability`` section), the stability report (None when not applied),
-    V(t) and ||z(t)|| at the trace rows ``rows`` (see :func:`sample_rows`)."""
+    """summary (with its ``stability`` section), that section (``stability``), and at the trace
+    rows ``rows`` (see :func:`sample_rows`): the paper's V(t) (Eq. 21), ||z(t)||, and the SDP
+    certificate's V_P(t) = z^T P z (None without one)."""
 
     summary: Summary
-    stability: Stability | None
+    stability: dict
     V: np.ndarray
     z_norm: np.ndarray
+    V_sdp: np.ndarray | None
     rows: np.ndarray
 
 
-def evaluate(result: RunResult) -> Evaluation:
-    """Summary metrics, then Eq. 18 reconstructed and the Lyapunov test applied to it."""
+def evaluate(result: RunResult, *, certificates: bool = True) -> Evaluation:
+    """Summary metrics; the config's certificates checked against the run (unless
+    ``certificates`` is False); the diagnostics."""
     summary = summarize(result)
     cfg, tr = result.config, result.trace
     n, keep = len(tr), sample_rows(len(tr))
-    V_kept, z_kept = [], []
+    if not certificates:
+        cert = Certificates(None, None, "not computed (asked for without them)")
+    elif result.interrupted:  # nothing to check them against: save what ran without the wait
+        cert = Certificates(None, None, "not computed: the run was interrupted")
+    else:
+        cert = certify(cfg)
+    P = cert.sdp.P if cert.sdp is not None else None
+    kept = {"V": [], "z": [], "V_sdp": []}
 
-    def sample(k0: int, V: np.ndarray, z: np.ndarray) -> None:
+    def sample(k0: int, X: np.ndarray, Y: np.ndarray, V: np.ndarray, z: np.ndarray) -> None:
         local = keep[(keep >= k0) & (keep < k0 + len(z))] - k0
-        V_kept.append(V[local])
-        z_kept.append(z[local])
+        kept["V"].append(V[local])
+        kept["z"].append(z[local])
+        if P is not None:
+            zz = np.hstack([X[local], Y[local]])
+            kept["V_sdp"].append(np.einsum("ni,ij,nj->n", zz, P, zz))
 
-    if not builtin_laws(cfg):
+    along = None
+    if not builtin_laws(cfg):  # Q(t,0,0) of the along-run diagnostics needs a built-in law's closed loop
         for k0, rows in tr.chunks():
-            sample(k0, *lyapunov(*state(Trace(rows), cfg)))
-        note = {"applies": False, "reason": (
-            f"the test of Section 5 needs Q(t,0,0) of the built-in laws' closed loops (Eqs. 10, 17); "
-            f"not applied to leader.law {cfg.leader.law}, follower.law {cfg.follower.law}")}
-        return Evaluation(dataclasses.replace(summary, stability=note), None, *_cat(V_kept, z_kept), keep)
-    peak = 0.0  # the largest ||X|| + ||Y||, for lambda_2's noise floor: a cheap first pass
-    for _, rows in tr.chunks():
-        X, Y, _, _ = state(Trace(rows), cfg)
-        peak = max(peak, float((np.linalg.norm(X, axis=1) + np.linalg.norm(Y, axis=1)).max(initial=0.0)))
-    along, k0 = Along(peak), 0
-    for es in reconstruct_chunks(result):
-        sample(k0, *along.add(es, k0, n, cfg.sim.period))
-        k0 += len(es.time)
-    C, G = np.concatenate([cfg.leader.kd, cfg.follower.kd]), np.concatenate([cfg.leader.kp, cfg.follower.kp])
-    stability = conclude(gain_constants(C, G), along, kind_of(cfg.disturbance), summary.verdict)
-    return Evaluation(dataclasses.replace(summary, stability=stability.to_dict()), stability,
-                      *_cat(V_kept, z_kept), keep)
-
-
-def _cat(V: list, z: list) -> tuple[np.ndarray, np.ndarray]:
-    return (np.concatenate(V), np.concatenate(z)) if V else (np.zeros(0), np.zeros(0))
+            X, Y, C, G = state(Trace(rows), cfg)
+            sample(k0, X, Y, *lyapunov(X, Y, C, G))
+    else:
+        peak = 0.0  # the largest ||X|| + ||Y||, for the diagnostic's noise floor: a cheap first pass
+        for _, rows in tr.chunks():
+            X, Y, _, _ = state(Trace(rows), cfg)
+            peak = max(peak, float((np.linalg.norm(X, axis=1) + np.linalg.norm(Y, axis=1)).max(initial=0.0)))
+        acc, k0 = Along(peak), 0
+        for es in reconstruct_chunks(result):
+            sample(k0, es.X, es.Y, *acc.add(es, k0, n, cfg.sim.period))
+            k0 += len(es.time)
+        along = acc.to_dict()
+    max_level, tail_max = quadratic_maxima(tr, cert)
+    stability = report(cfg, cert, summary.verdict, max_level, tail_max, along)
+    cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
+    return Evaluation(dataclasses.replace(summary, stability=stability), stability, cat(kept["V"]), cat(kept["z"]),
+                      cat(kept["V_sdp"]) if P is not None else None, keep)

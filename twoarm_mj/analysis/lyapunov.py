@@ -11,24 +11,23 @@
     Theorem 2 (||Q(t,0,0)|| <= Q_max): condition => ultimately ||z|| <= sqrt(alpha_2/alpha_1) r,
         r = lambda_3 Q_max / (sqrt(2) lambda_5)                                        (Eq. 35)
 
-:func:`gain_constants` needs only the gains; :func:`assess` adds what a run did. X mixes
-radians and newtons, as in the paper, so the numbers are reported as they are.
+:func:`gain_constants` needs only the gains; :class:`Along` measures a run against them, for
+diagnostics only: the ratio it sees along one run is a lower bound on lambda_2, never a
+certificate (:mod:`~twoarm_mj.analysis.paper_test` estimates lambda_2 over a region). X mixes
+radians and newtons, as in the paper; :mod:`~twoarm_mj.analysis.paper_test` weighs the units.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
-from twoarm_mj.model.disturbance import Kind
 from twoarm_mj.analysis.error_system import ErrorSystem
 
-__all__ = ["GainConstants", "gain_constants", "lyapunov", "estimate_lambda_2", "Along", "Stability", "assess",
-           "conclude", "NOISE_FLOOR", "TAIL"]
+__all__ = ["GainConstants", "gain_constants", "threshold", "lyapunov", "Along", "NOISE_FLOOR", "TAIL"]
 
-NOISE_FLOOR = 1e-6  # rows with ||X|| + ||Y|| below this fraction of its peak are left out of lambda_2
+NOISE_FLOOR = 1e-6  # rows with ||X|| + ||Y|| below this fraction of its peak: left out of the along-run ratio
 TAIL = 0.2  # "ultimately": the last 20 % of the run
 
 
@@ -51,6 +50,14 @@ def _p_matrix(C: np.ndarray, G: np.ndarray) -> np.ndarray:
     return np.block([[Cm @ Cm + 2 * np.diag(G), Cm], [Cm, 2 * np.eye(n)]])
 
 
+def threshold(C, G, tau=1.0):
+    """Lambda_2 = 1/2 min(lambda_g, 1) lambda_c / lambda_3 for the gains C, G measured in time
+    units of tau [s] (C~ = tau C, G~ = tau^2 G); tau may be an array."""
+    C, G, tau = np.asarray(C, float), np.asarray(G, float), np.asarray(tau, float)
+    lc, lmc, lg = tau * C.min(), tau * C.max(), tau**2 * G.min()
+    return 0.5 * np.minimum(lg, 1.0) * lc / np.maximum(2.0, lmc)
+
+
 def gain_constants(C, G) -> GainConstants:
     """Constants of Section 5 for diagonal gains.
 
@@ -61,7 +68,7 @@ def gain_constants(C, G) -> GainConstants:
     lc, lmc, lg = float(C.min()), float(C.max()), float(G.min())
     l3 = max(2.0, lmc)
     eig = np.linalg.eigvalsh(_p_matrix(C, G))
-    return GainConstants(lc, lmc, lg, l3, 0.5 * min(lg, 1.0) * lc / l3, 0.5 * float(eig[0]), 0.5 * float(eig[-1]))
+    return GainConstants(lc, lmc, lg, l3, float(threshold(C, G)), 0.5 * float(eig[0]), 0.5 * float(eig[-1]))
 
 
 def lyapunov(X: np.ndarray, Y: np.ndarray, C: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -69,17 +76,6 @@ def lyapunov(X: np.ndarray, Y: np.ndarray, C: np.ndarray, G: np.ndarray) -> tupl
     z = np.hstack([X, Y])
     V = 0.5 * np.einsum("ni,ij,nj->n", z, _p_matrix(C, G), z)
     return V, np.linalg.norm(z, axis=1)
-
-
-def estimate_lambda_2(es: ErrorSystem) -> float:
-    """Smallest lambda_2 with ||Q - Q(t,0,0)|| <= lambda_2 (||X|| + ||Y||) on the trace's rows.
-
-    Rows where ||X|| + ||Y|| is below NOISE_FLOOR of its peak are left out: there both sides are
-    rounding noise and their ratio says nothing about the coupling.
-    """
-    acc = Along(peak=float((np.linalg.norm(es.X, axis=1) + np.linalg.norm(es.Y, axis=1)).max(initial=0.0)))
-    acc.add(es, 0, len(es.time), es.time[1] - es.time[0] if len(es.time) > 1 else 0.0)
-    return acc.lambda_2
 
 
 class Along:
@@ -116,70 +112,8 @@ class Along:
         self.z_tail_max = max(self.z_tail_max, float(tail.max(initial=0.0)))
         return V, z
 
-
-@dataclass(frozen=True)
-class Stability:
-    """The ``stability`` section of summary.json: the test, its prediction and what happened."""
-
-    lambda_c: float
-    lambda_mc: float
-    lambda_g: float
-    lambda_3: float
-    Lambda_2: float
-    lambda_2: float
-    condition_holds: bool
-    disturbance: str  # none | finite_energy | persistent
-    q0_energy: float  # int ||Q(t,0,0)||^2 dt over the run
-    q0_max: float  # max ||Q(t,0,0)||
-    theorem: int  # 1 (finite energy) or 2 (persistent)
-    predicted: str
-    ultimate_bound: float | None  # sqrt(alpha_2/alpha_1) r, Theorem 2 with the condition only
-    alpha_1: float
-    alpha_2: float
-    lambda_5: float | None
-    observed: str  # the run's verdict: converged | bounded | diverged
-    z_initial: float
-    z_final: float
-    z_tail_max: float  # max ||z|| over the last TAIL of the run
-    V_initial: float
-    V_final: float
-    agrees: bool | None  # the prediction held; None when the condition fails (no prediction)
-
     def to_dict(self) -> dict:
-        return asdict(self)
-
-
-def assess(es: ErrorSystem, kind: Kind, verdict: str, timestep: float) -> Stability:
-    """Apply Theorems 1 and 2 to a whole reconstructed run and compare with what it did."""
-    acc = Along(peak=float((np.linalg.norm(es.X, axis=1) + np.linalg.norm(es.Y, axis=1)).max(initial=0.0)))
-    acc.add(es, 0, len(es.time), timestep)
-    return conclude(gain_constants(es.C, es.G), acc, kind, verdict)
-
-
-def conclude(k: GainConstants, acc: Along, kind: Kind, verdict: str) -> Stability:
-    """The test (lambda_2 against Lambda_2), the theorem's prediction, and whether the run kept it."""
-    lam2 = acc.lambda_2
-    holds = lam2 < k.Lambda_2
-    theorem = 2 if kind is Kind.PERSISTENT else 1
-    lam5 = 0.5 * min(k.lambda_c * k.lambda_g - 2 * lam2 * k.lambda_3, k.lambda_c - 2 * lam2 * k.lambda_3)
-    bound, agrees = None, None
-    if not holds:
-        predicted = "none (the condition fails; it is sufficient, not necessary)"
-    elif verdict == "interrupted":
-        predicted = f"{'X, Y -> 0' if theorem == 1 else 'a bound'} (Theorem {theorem}); not checked, the run was cut short"
-    elif theorem == 1:
-        predicted = "X, Y -> 0 (Theorem 1)"
-        agrees = verdict == "converged"
-    else:
-        r = k.lambda_3 * acc.q0_max / (math.sqrt(2) * lam5)
-        bound = math.sqrt(k.alpha_2 / k.alpha_1) * r
-        predicted = f"ultimately ||z|| <= {bound:.4g} (Theorem 2)"
-        agrees = verdict != "diverged" and acc.z_tail_max <= bound
-    return Stability(
-        lambda_c=k.lambda_c, lambda_mc=k.lambda_mc, lambda_g=k.lambda_g, lambda_3=k.lambda_3,
-        Lambda_2=k.Lambda_2, lambda_2=lam2, condition_holds=bool(holds), disturbance=kind.value,
-        q0_energy=acc.q0_energy, q0_max=acc.q0_max, theorem=theorem, predicted=predicted, ultimate_bound=bound,
-        alpha_1=k.alpha_1, alpha_2=k.alpha_2, lambda_5=lam5 if holds else None, observed=verdict,
-        z_initial=acc.z_initial, z_final=acc.z_final, z_tail_max=acc.z_tail_max,
-        V_initial=acc.V_initial, V_final=acc.V_final, agrees=agrees,
-    )
+        """The ``along_run`` section of a stability report (diagnostics: nothing is certified from it)."""
+        return {"lambda_2_along_run": self.lambda_2, "q0_energy": self.q0_energy, "q0_max": self.q0_max,
+                "z_initial": self.z_initial, "z_final": self.z_final, "z_tail_max": self.z_tail_max,
+                "V_initial": self.V_initial, "V_final": self.V_final}

@@ -19,6 +19,8 @@ def run(
         "run folder [default: runs/<config stem>/, or runs/<config stem>-<hash of the --set overrides>/]")),
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
     no_recording: bool = typer.Option(False, "--no-recording", help="skip recording.rrd"),
+    no_certificates: bool = typer.Option(False, "--no-certificates", help=(
+        "skip the stability certificates (0.1-1 s; summary.json then says they were not computed)")),
     plot: bool = typer.Option(False, "--plot", help="also write plot.png (the paper's figure layout)"),
     force: bool = typer.Option(False, "--force", help="replace an existing run folder"),
 ) -> None:
@@ -33,7 +35,8 @@ def run(
         target = out_dir if out_dir is not None else run_folder(Path("runs"), config, sets or [])
         sim = Simulation(cfg)
         with Interrupts(say, "stopping the run and saving the steps done") as interrupts, \
-                RunFolder(target, force=force, recording=not no_recording, plot=plot, steps=sim.steps, say=say) as folder:
+                RunFolder(target, force=force, recording=not no_recording, plot=plot, steps=sim.steps, say=say,
+                          certificates=not no_certificates) as folder:
             bar = LazyProgress(f"simulating {config.name}")  # the folder is checked and locked: now simulate
             try:
                 result = sim.run(progress=bar, writer=folder.trace_writer(), stop_requested=lambda: interrupts.requested)
@@ -101,33 +104,27 @@ def analyze(
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key of the config (repeatable)"),
     force: bool = typer.Option(False, "--force", help="replace a run folder that holds another run"),
 ) -> None:
-    """The stability test of Section 5 for a run: constants, condition, prediction, physics."""
+    """The stability certificates of a run's config (the paper's test, sound; a semidefinite one)
+    and whether the physics kept them."""
 
     def body() -> None:
         from twoarm_mj.analysis.evaluate import evaluate
         from twoarm_mj.analysis.lyapunov import gain_constants
         from twoarm_mj.io.rundir import read_run, run_folder, run_or_reuse
-        from twoarm_mj.laws import builtin_laws
         from twoarm_mj.loop.result import RunResult
 
         if target.is_dir():
             stored = read_run(target)
         else:
             cfg = load_config(target, sets or [])
-            if builtin_laws(cfg):  # the constants of the test, from the gains alone, before any simulation
-                print_constants(gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp]))
+            # the constants of the test, from the gains alone, before any simulation
+            print_constants(gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp]))
             stored, reused = run_or_reuse(cfg, run_folder(runs_dir, target, sets or []), force=force)
             out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
         stab = stored.summary.stability
-        if stab is None:  # a run folder from before the analysis existed
-            result = RunResult(stored.config, stored.trace, None, stored.summary.wall_time)
-            stab = evaluate(result).stability.to_dict()
-        if target.is_dir() and stab.get("applies") is not False:
-            from twoarm_mj.analysis.lyapunov import GainConstants
-
-            print_constants(GainConstants(**{k: stab[k] for k in GainConstants.__dataclass_fields__}))
-        if stab.get("applies") is False:
-            print_summary(stored.summary, stored.path)
+        if not stab or "paper" not in stab and stab.get("applies") is not False:  # from an older version
+            stab = evaluate(RunResult(stored.config, stored.trace, None, stored.summary.wall_time)).stability
+        print_summary(stored.summary, stored.path)
         print_stability(stab)
 
     guard(body)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -26,29 +27,78 @@ def print_constants(k) -> None:
     out.print(table)
 
 
-def print_stability(s: dict) -> None:
-    if s.get("applies") is False:
-        out.print(Text(f"stability test: {s['reason']}"))
-        return
-    table = Table(title="the test, and what the physics did", show_header=False, box=None, title_justify="left")
+_AGREES = {True: "[green]yes[/]", False: "[red]NO[/]", None: "nothing to check: no prediction"}
+
+
+def _table(title: str) -> Table:
+    table = Table(title=title, show_header=False, box=None, title_justify="left")
     table.add_column(style="bold")
     table.add_column()
-    table.add_row("lambda_2 (from the run)", f"{s['lambda_2']:.4g}  (max ||Q - Q(t,0,0)|| / (||X|| + ||Y||))")
-    holds = "[green]holds[/]" if s["condition_holds"] else "[red]fails[/]"
-    table.add_row("condition lambda_2 < Lambda_2", f"{holds}  ({s['lambda_2']:.4g} vs {s['Lambda_2']:.4g})")
-    table.add_row("disturbance", Text(f"{s['disturbance']}  (||Q(t,0,0)||: energy {s['q0_energy']:.4g}, "
-                                      f"max {s['q0_max']:.4g})"))
-    table.add_row("theorem", f"{s['theorem']} ({'finite energy' if s['theorem'] == 1 else 'persistent, bounded'})")
-    table.add_row("predicted", Text(s["predicted"]))
-    if s["ultimate_bound"] is not None:
-        table.add_row("ultimate bound on ||z||", f"{s['ultimate_bound']:.4g}")
-    table.add_row("observed", s["observed"])
-    table.add_row("||z||: start, end", f"{s['z_initial']:.4g}, {s['z_final']:.4g}")
-    table.add_row("||z||: max, last 20 %", f"{s['z_tail_max']:.4g}")
-    table.add_row("V: start, end", f"{s['V_initial']:.4g}, {s['V_final']:.4g}")
-    agrees = {True: "[green]yes[/]", False: "[red]NO[/]", None: "nothing to check: no prediction"}
-    table.add_row("theory and physics agree", agrees[s["agrees"]])
-    out.print(table)
+    return table
+
+
+def _num(value: float | None) -> str:
+    """A constant; None (JSON's infinity) or inf: unbounded."""
+    return "unbounded" if value is None or not math.isfinite(value) else f"{value:.4g}"
+
+
+def _lam(value: float | None, kind: str, samples: int = 0, valid: float = 1.0) -> str:
+    if value is None or not math.isfinite(value):
+        return (f"unbounded  (over {samples} sampled states, {valid:.0%} of them reachable: where a law's torque "
+                "blows up, Q has no bound)")
+    if kind == "lower bound":
+        return f">= {value:.4g}  (the linearisation's ratio as z -> 0: already too large, no sampling needed)"
+    return f"{value:.4g}  (sampled sup over {samples} states, {valid:.0%} of them reachable, then local maximisation)"
+
+
+def print_stability(s: dict) -> None:
+    """The stability report of :mod:`twoarm_mj.analysis.stability`: both certificates, and the run."""
+    if s.get("applies") is False:
+        out.print(Text(f"stability: {s['reason']}"))
+        return
+    p, c = s["paper"], s["sdp"]
+    t = _table("the paper's test (Eq. 19, Theorems 1 and 2), over the region its argument keeps the motion in")
+    t.add_row("region", Text(p["region"]))
+    t.add_row("lambda_2, SI", Text(_lam(p["lambda_2"], p["kind"], p["samples"], p["valid"])))
+    holds = lambda h: "[green]holds[/]" if h else "[red]fails[/]"  # noqa: E731
+    t.add_row("condition, SI", f"{holds(p['holds'])}  (lambda_2 {_num(p['lambda_2'])} vs Lambda_2 {p['threshold']:.4g})")
+    t.add_row("best units", Text(f"time in {p['time_unit']:.3g} s, force in {p['force_unit']:.3g} N: lambda_2 "
+                                 f"{'>= ' if p['best_kind'] == 'lower bound' else ''}{_num(p['best_lambda_2'])} vs "
+                                 f"Lambda_2 {p['best_threshold']:.4g}"))
+    t.add_row("condition, best units", holds(p["best_holds"]))
+    if p["no_units_bound"] >= 1:
+        t.add_row("no units certify", Text(f"lambda_2 / Lambda_2 >= {p['no_units_bound']:.3g} under every choice of "
+                                           "units (the X-block's spectral radius)"))
+    t.add_row("predicted", Text(p["predicted"]))
+    t.add_row("observed", s["observed"])
+    t.add_row("theory and physics agree", _AGREES[p["agrees"]])
+    along = s.get("along_run")
+    if along:
+        t.add_row("along this run", Text(f"ratio up to {along['lambda_2_along_run']:.4g}: a lower bound on lambda_2, "
+                                         "a diagnostic, never a certificate"))
+    out.print(t)
+    t = _table("the semidefinite certificate (V = z^T P z for the linearisation along the desired motion)")
+    if c["certified"]:
+        t.add_row("local stability", f"[green]proven[/]: exponential, decay rate {c['decay_rate']:.4g} 1/s")
+    else:
+        t.add_row("local stability", Text(f"not proven ({c['status']})"))
+    t.add_row("how", Text(f"LMIs at {c['samples']} times (margin {c['margin'] or 0:.3g}); gaps between them "
+                          f"within {c['eps']:.3g}; remainder's linear part {c['L1']:.3g} ||z|| (balanced norms)"))
+    if c["level"] is not None:
+        t.add_row("region", Text(f"V <= {c['level']:.4g} is invariant (remainder <= {c['L1']:.3g} ||z|| + "
+                                 f"{c['L']:.3g} ||z||^2 up to ||z|| = {c['rho']:.3g}); ultimately "
+                                 f"V <= {c['ultimate_level']:.4g}"))
+    elif c["certified"]:
+        t.add_row("region", Text(f"no invariant level set: the forcing ||Q(t,0,0)|| up to {c['q_max']:.4g} pushes "
+                                 "too hard for the remainder bound"))
+    if c["initial_level"] is not None:
+        t.add_row("initial error", f"V(z0) = {c['initial_level']:.4g} "
+                                   f"({'inside' if c['holds_initial'] else 'not inside'} the certified region)")
+    t.add_row("predicted", Text(c["predicted"]))
+    if c["max_level"] is not None:
+        t.add_row("observed", f"{s['observed']}; V up to {c['max_level']:.4g} along the run")
+    t.add_row("theory and physics agree", _AGREES[c["agrees"]])
+    out.print(t)
 
 
 def _fmt(value, unit: str = "", digits: int = 4) -> str:

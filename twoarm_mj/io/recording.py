@@ -10,7 +10,8 @@ Entities (every step; a run longer than ``MAX_SAMPLES`` rows keeps every n-th, e
 :func:`twoarm_mj.analysis.evaluate.sample_rows`): ``force/F`` (F_x, F_y, F_phi) and ``force/dF``; ``error/E`` and
 ``error/dE`` (joints 1-3); ``leader/pose`` and ``leader/pose_des`` (x, y, phi); ``torque/leader``
 and ``torque/follower``; ``stability/V`` and ``stability/z`` (||z|| and the ultimate bound of
-Theorem 2 where it applies). Events: ``force/verdict`` marks |F| at the end of the run (or where it
+Theorem 2 where it applies) and ``stability/V_sdp`` (the SDP certificate's V beside its
+certified level). Events: ``force/verdict`` marks |F| at the end of the run (or where it
 diverged) and ``events`` holds the verdict and reason as text. The 3-D scene is under
 ``scene/`` (:mod:`twoarm_mj.io.recording_scene`). The default blueprint opens like the paper's
 figures: force regulation on top, the leader's task-space motion below, the 3-D view beside.
@@ -92,7 +93,7 @@ def blueprint(cfg: Config) -> rrb.Blueprint:
             rrb.TimeSeriesView(origin="/error", name="Joint error E, dE"),
             rrb.TimeSeriesView(origin="/torque", name="Torques [N m]"),
             rrb.TimeSeriesView(origin="/force", contents="/force/dF", name="dF/dt"),
-            rrb.TimeSeriesView(origin="/stability", name="Lyapunov V, ||z||"),
+            rrb.TimeSeriesView(origin="/stability", name="Lyapunov V, ||z||, certified level"),
         ),
         row_shares=[2, 2, 1],
     )
@@ -139,25 +140,26 @@ def write_recording(result: RunResult, evaluation: Evaluation, path: str | Path)
     os.replace(tmp, path)
 
 
-@functools.lru_cache(maxsize=None)
-def _stability_styles(with_bound: bool) -> tuple[rr.SeriesLines, rr.SeriesLines]:
-    v = rr.SeriesLines(names=["V (Eq. 21)"], colors=[[120, 60, 170]])
-    names, colours = ["||z||"], [[30, 30, 30]]
-    if with_bound:
-        names.append("ultimate bound (Theorem 2)")
-        colours.append([220, 30, 30])
-    return v, rr.SeriesLines(names=names, colors=colours)
+def _with(series: np.ndarray, level: float | None) -> np.ndarray:
+    return series if level is None else np.column_stack([series, np.full(len(series), level)])
 
 
 def _log_stability(rec: rr.RecordingStream, evaluation: Evaluation, indexes) -> None:
-    """V(t), ||z(t)|| and, where Theorem 2 gives one, the ultimate bound on ||z||."""
-    bound = None if evaluation.stability is None else evaluation.stability.ultimate_bound
-    v_style, z_style = _stability_styles(bound is not None)
-    rec.log("stability/V", v_style, static=True)
-    rec.send_columns("stability/V", indexes=indexes, columns=rr.Scalars.columns(scalars=evaluation.V))
-    z = evaluation.z_norm if bound is None else np.column_stack([evaluation.z_norm, np.full(len(evaluation.z_norm), bound)])
-    rec.log("stability/z", z_style, static=True)
-    rec.send_columns("stability/z", indexes=indexes, columns=rr.Scalars.columns(scalars=z))
+    """The paper's V(t) and ||z(t)|| (with Theorem 2's bound where the test holds), and the SDP
+    certificate's V_P(t) beside its certified level (where it has one)."""
+    stab = evaluation.stability
+    paper, sdp = stab.get("paper") or {}, stab.get("sdp") or {}
+    bound, level = paper.get("ultimate_bound"), sdp.get("level")
+    series = [("stability/V", evaluation.V, None, ["V (Eq. 21)"], [[120, 60, 170]]),
+              ("stability/z", evaluation.z_norm, bound, ["||z||", "ultimate bound (Theorem 2)"], [[30, 30, 30],
+                                                                                                   [220, 30, 30]])]
+    if evaluation.V_sdp is not None:
+        series.append(("stability/V_sdp", evaluation.V_sdp, level, ["V = z^T P z (SDP)", "certified level"],
+                       [[30, 120, 180], [40, 170, 60]]))
+    for entity, values, line, names, colours in series:
+        n = 1 if line is None else 2
+        rec.log(entity, rr.SeriesLines(names=names[:n], colors=colours[:n]), static=True)
+        rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=_with(values, line)))
 
 
 def _log_verdict(rec: rr.RecordingStream, summary: Summary, tr, times: np.ndarray) -> None:

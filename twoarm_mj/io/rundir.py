@@ -20,6 +20,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from twoarm_mj.analysis.evaluate import MAX_SAMPLES, evaluate
 from twoarm_mj.analysis.metrics import Summary
 from twoarm_mj.errors import ConfigError
@@ -42,6 +44,8 @@ def _say(text: str) -> None:
 
 
 def _json_safe(value):
+    if isinstance(value, np.generic):  # a numpy scalar that slipped through: its Python value
+        value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
@@ -61,13 +65,15 @@ class RunFolder:
     Args:
         force: replace a run folder twoarm-mj wrote there before.
         recording, plot: also write ``recording.rrd``, ``plot.png``.
+        certificates: compute the stability certificates for summary.json.
         steps: the run's control steps, to check the disk space it needs before it starts.
     """
 
     def __init__(self, out: str | Path, *, force: bool, recording: bool = True, plot: bool = False,
-                 steps: int | None = None, say=_say):
+                 steps: int | None = None, say=_say, certificates: bool = True):
         self.out, self.force, self.recording, self.plot, self.steps, self.say = Path(out), force, recording, plot, \
             steps, say
+        self.certificates = certificates
         self.tmp: Path | None = None
         self._lock = None
 
@@ -108,7 +114,7 @@ class RunFolder:
     def finish(self, result: RunResult) -> Summary:
         """Write the run's files and swap the folder into place; returns the summary."""
         tmp = self.tmp
-        evaluation = evaluate(result)
+        evaluation = evaluate(result, certificates=self.certificates)
         summary = evaluation.summary
         if result.trace.path is None or result.trace.path.resolve() != (tmp / "trace.parquet").resolve():
             result.trace.write_parquet(tmp / "trace.parquet")

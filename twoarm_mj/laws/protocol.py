@@ -2,7 +2,8 @@
 
 A law is an object with one method, ``torque(step)``, returning the arm's joint torques
 (3,) [N m], and optionally ``reset(run)``, called once before the first step of every run (a
-law that keeps state, such as an integral, starts it there). Each control step the loop calls
+law that keeps state, such as an integral, starts it there; the stability certificates, whose
+state is the error system's alone, are not computed for a law with ``reset``). Each control step the loop calls
 the leader's law and then the follower's with the same :class:`Step`; the follower also finds
 the leader's torque of this step in ``step.tau_leader``.
 

@@ -58,11 +58,12 @@ class DaskEngine:
     def _workers(self) -> set[str]:
         return set(self.client.scheduler_info(n_workers=-1).get("workers", {}))
 
-    def __call__(self, payload: list[list[dict]], trace_every: int = 0):
+    def __call__(self, payload: list[list[dict]], trace_every: int = 0, certificates: bool = True):
         """(slot, result) of each chunk as it finishes."""
         from dask.distributed import wait
 
-        futures = {self.client.submit(run_chunk, chunk, self.nthread, trace_every, os.getcwd(), pure=False): slot
+        futures = {self.client.submit(run_chunk, chunk, self.nthread, trace_every, os.getcwd(), certificates,
+                                      pure=False): slot
                    for slot, chunk in enumerate(payload)}
         seen, alone_since = self._workers(), None
         try:

@@ -7,17 +7,17 @@ native or auto, a C compiler) run as one batch on MuJoCo's thread pool
 other point runs through the reference loop, as its single run does. The local engine runs
 compiled chunks one after another in this process (the batch uses every core) and the others
 in a pool of worker processes, one per core, the way MuJoCo's own ``rollout_test.py`` builds
-its reference batch as a loop over one rollout.
+its reference batch as a loop over one rollout; it takes the certificates of a compiled
+chunk's points in that pool too.
 
-A row: the summary's metrics and verdict, the gains-only constants of the stability test
-(``Lambda_2`` and friends), ``lambda_2`` along the run (for points whose controllers know the
-plant and read its force as it is: the compiled batch streams it, the reference path takes it
-from :func:`twoarm_mj.analysis.evaluate.evaluate`) and ``condition_holds``.
+A row: the summary's metrics and verdict, the gains-only constants of the paper's test, and
+each certificate's verdict and whether the physics kept it (:func:`row_of`; the stability
+report of :mod:`twoarm_mj.analysis.stability`, flattened). ``certificates: false`` in a sweep
+file leaves the certificates out (they cost about 0.3 s a point).
 """
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import signal
@@ -26,37 +26,43 @@ import time
 
 import numpy as np
 
-from twoarm_mj.analysis.error_system import desired_motion_q
+from twoarm_mj.analysis.certificates import Certificates, certify
 from twoarm_mj.analysis.evaluate import evaluate
-from twoarm_mj.analysis.lyapunov import NOISE_FLOOR, gain_constants
+from twoarm_mj.analysis.lyapunov import gain_constants
 from twoarm_mj.analysis.metrics import POSITION_BAND, Summary, force_band, summarize_streamed
+from twoarm_mj.analysis.stability import forms, report
 from twoarm_mj.loop import backend_for, simulate
 from twoarm_mj.loop.native import run_batch
 from twoarm_mj.loop.params import LoopParams
 from twoarm_mj.model.config import Config
-from twoarm_mj.model.disturbance import disturbance_series
 
-__all__ = ["run_chunk", "LocalEngine", "exact"]
+__all__ = ["run_chunk", "LocalEngine", "row_of", "ROW_FIELDS"]
 
-_Q0_BUDGET = 256 * 2**20  # bytes of Q(t,0,0) series kept for streaming lambda_2 in one chunk
+# (row column, section of the stability report, its key)
+ROW_FIELDS = (
+    ("paper_lambda2", "paper", "lambda_2"), ("paper_lambda2_kind", "paper", "kind"),
+    ("paper_threshold", "paper", "threshold"), ("paper_holds", "paper", "holds"),
+    ("paper_time_unit", "paper", "time_unit"), ("paper_force_unit", "paper", "force_unit"),
+    ("paper_best_lambda2", "paper", "best_lambda_2"), ("paper_best_threshold", "paper", "best_threshold"),
+    ("paper_best_holds", "paper", "best_holds"), ("paper_no_units_bound", "paper", "no_units_bound"),
+    ("paper_agrees", "paper", "agrees"), ("sdp_certified", "sdp", "certified"),
+    ("sdp_decay_rate", "sdp", "decay_rate"), ("sdp_level", "sdp", "level"),
+    ("sdp_initial_level", "sdp", "initial_level"), ("sdp_holds_initial", "sdp", "holds_initial"),
+    ("sdp_max_level", "sdp", "max_level"), ("sdp_agrees", "sdp", "agrees"),
+)
 
 
-def exact(cfg: Config) -> bool:
-    """Whether the controllers know the plant and read its force as it is (lambda_2 along the
-    run then measures the physics' coupling)."""
-    return cfg.controller_model is None and cfg.sensing == type(cfg.sensing)() and \
-        cfg.actuation == type(cfg.actuation)()
-
-
-def _row(cfg: Config, summary: Summary, lam2: float | None) -> dict:
+def row_of(cfg: Config, summary: Summary, stability: dict | None) -> dict:
+    """A sweep row: the summary without its nested parts, the gains-only constants, and the
+    certificates' verdicts (None where not computed)."""
     row = summary.to_dict()
     for key in ("stability", "model_mismatch"):
         row.pop(key, None)
     k = gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp])
-    row.update(lambda_c=k.lambda_c, lambda_mc=k.lambda_mc, lambda_g=k.lambda_g, lambda_3=k.lambda_3,
-               Lambda_2=k.Lambda_2)
-    row["lambda_2"] = None if lam2 is None or np.isnan(lam2) else float(lam2)
-    row["condition_holds"] = None if row["lambda_2"] is None else bool(row["lambda_2"] < k.Lambda_2)
+    row.update(lambda_c=k.lambda_c, lambda_mc=k.lambda_mc, lambda_g=k.lambda_g, lambda_3=k.lambda_3)
+    for column, section, key in ROW_FIELDS:
+        value = ((stability or {}).get(section) or {}).get(key)
+        row[column] = None if isinstance(value, float) and not np.isfinite(value) else value
     return row
 
 
@@ -69,38 +75,19 @@ def _kept(point: int, steps: np.ndarray, times: np.ndarray, F: np.ndarray, E: np
     return out
 
 
-def _streamed_q0(points: list[LoopParams]) -> list[np.ndarray | None]:
-    """Q(t,0,0) of every exact point, once per distinct scene, task, law, disturbance and timing."""
-    cache: dict[str, np.ndarray] = {}
-    out: list[np.ndarray | None] = []
-    for p in points:
-        c = p.cfg
-        if not exact(c):
-            out.append(None)
-            continue
-        key = json.dumps([c.scene.model_dump(mode="json"), c.task.model_dump(mode="json"), c.follower.law,
-                          c.disturbance.model_dump(mode="json"), p.period, p.steps], sort_keys=True)
-        if key not in cache:
-            if (len(cache) + 1) * p.steps * 6 * 8 > _Q0_BUDGET:
-                out.append(None)  # too many distinct desired motions to keep: lambda_2 is not streamed
-                continue
-            times = np.round(np.arange(p.steps) * p.period, 12)
-            cache[key] = np.ascontiguousarray(desired_motion_q(
-                c, p.model, p.index, times, disturbance_series(c.disturbance, "leader", times),
-                disturbance_series(c.disturbance, "follower", times), grid_step=0.005))
-        out.append(cache[key])
-    return out
-
-
-def _run_native(configs: list[Config], nthread: int, trace_every: int) -> tuple[list[dict], list[dict]]:
+def _run_native(configs: list[Config], nthread: int, trace_every: int,
+                certs: list[Certificates | None]) -> tuple[list[dict], list[dict]]:
     points = [LoopParams(c) for c in configs]
     t0 = time.perf_counter()
-    results = run_batch(points, nthread=nthread, trace_every=trace_every, noise_floor=NOISE_FLOOR,
-                        bands=[(force_band(c), POSITION_BAND) for c in configs], q0=_streamed_q0(points))
+    results = run_batch(points, nthread=nthread, trace_every=trace_every,
+                        bands=[(force_band(c), POSITION_BAND) for c in configs],
+                        forms=[None if c is None else forms(c, p.steps) for c, p in zip(certs, points)])
     wall = (time.perf_counter() - t0) / len(points)
     rows, traces = [], []
-    for i, (cfg, res) in enumerate(zip(configs, results)):
-        rows.append(_row(cfg, summarize_streamed(cfg, res, wall), res.res.lambda_2))
+    for i, (cfg, res, cert) in enumerate(zip(configs, results, certs)):
+        summary = summarize_streamed(cfg, res, wall)
+        stability = None if cert is None else report(cfg, cert, summary.verdict, res.res.max_level, res.res.tail_max)
+        rows.append(row_of(cfg, summary, stability))
         if res.kept is not None:
             k = res.kept[~np.isnan(res.kept[:, 0])]
             steps = k[:, 0].astype(np.int64)
@@ -108,14 +95,15 @@ def _run_native(configs: list[Config], nthread: int, trace_every: int) -> tuple[
     return rows, traces
 
 
-def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0,
-              search_path: str | None = None) -> tuple[list[dict], dict | None]:
+def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0, search_path: str | None = None,
+              certificates: bool = True, certs: list | None = None) -> tuple[list[dict], dict | None]:
     """Run one chunk of points (configs as plain dicts).
 
     Args:
         nthread: threads of the compiled batch (0: all CPUs).
         trace_every: keep every n-th step of each point's force and errors (0: none).
         search_path: a folder to import laws of your own from (the client's working folder).
+        certificates: compute each point's certificates.  certs: them, computed already.
 
     Returns:
         (one result row per point, in order; the decimated traces as columns, or None). The
@@ -128,7 +116,10 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0,
     rows: list[dict | None] = [None] * len(configs)
     traces: list[dict] = []
     if compiled:
-        batch_rows, batch_traces = _run_native([configs[i] for i in compiled], nthread, trace_every)
+        chosen = [configs[i] for i in compiled]
+        cert_list = [certs[i] for i in compiled] if certs is not None else \
+            [certify(c) if certificates else None for c in chosen]
+        batch_rows, batch_traces = _run_native(chosen, nthread, trace_every, cert_list)
         for i, row in zip(compiled, batch_rows):
             rows[i] = row
         for t in batch_traces:
@@ -136,9 +127,8 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0,
             traces.append(t)
     for i in sorted(set(range(len(configs))) - set(compiled)):
         result = simulate(configs[i])
-        ev = evaluate(result)
-        stab = ev.stability
-        rows[i] = _row(configs[i], ev.summary, stab.lambda_2 if stab is not None and exact(configs[i]) else None)
+        ev = evaluate(result, certificates=certificates)
+        rows[i] = row_of(configs[i], ev.summary, ev.stability if certificates else None)
         if trace_every:
             tr = result.trace
             keep = np.arange(0, len(tr), trace_every)
@@ -157,8 +147,15 @@ def _ignore_sigint() -> None:  # workers: Ctrl-C is the client's to handle
 
 
 def _pool_task(args):
-    slot, chunk, trace_every, search_path = args
-    return slot, run_chunk(chunk, 1, trace_every, search_path)
+    slot, chunk, trace_every, search_path, certificates = args
+    return slot, run_chunk(chunk, 1, trace_every, search_path, certificates)
+
+
+def _certify_task(args):
+    config, search_path = args
+    if search_path and search_path not in sys.path:
+        sys.path.insert(0, search_path)
+    return certify(Config.model_validate(config))
 
 
 class LocalEngine:
@@ -174,22 +171,23 @@ class LocalEngine:
     def __exit__(self, *exc) -> None:
         pass
 
-    def __call__(self, payload: list[list[dict]], trace_every: int = 0):
+    def __call__(self, payload: list[list[dict]], trace_every: int = 0, certificates: bool = True):
         """(slot, result) of each chunk as it finishes."""
-        reference = [(slot, chunk, trace_every, os.getcwd()) for slot, chunk in enumerate(payload)
+        cwd = os.getcwd()
+        reference = [(slot, chunk, trace_every, cwd, certificates) for slot, chunk in enumerate(payload)
                      if not _compiled(chunk)]
+        compiled = [slot for slot, chunk in enumerate(payload) if _compiled(chunk)]
         pool = None
         try:
-            if reference:
+            if reference or (compiled and certificates):
                 ctx = multiprocessing.get_context("forkserver" if sys.platform == "linux" else "spawn")
-                pool = ctx.Pool(min(self.workers or os.cpu_count() or 1, len(reference)), initializer=_ignore_sigint)
-                pending = pool.imap_unordered(_pool_task, reference)
-            done = {slot for slot, *_ in reference}
-            for slot, chunk in enumerate(payload):
-                if slot not in done:
-                    yield slot, run_chunk(chunk, self.nthread, trace_every)
-            if pool is not None:
-                yield from pending
+                pool = ctx.Pool(self.workers or os.cpu_count() or 1, initializer=_ignore_sigint)
+            pending = pool.imap_unordered(_pool_task, reference) if reference else iter(())
+            for slot in compiled:  # the batch here; the certificates in the pool, before it
+                certs = pool.map(_certify_task, [(c, cwd) for c in payload[slot]]) if certificates else None
+                yield slot, run_chunk(payload[slot], self.nthread, trace_every, certificates=certificates,
+                                      certs=certs)
+            yield from pending
         finally:
             if pool is not None:
                 pool.terminate()

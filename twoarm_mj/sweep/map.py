@@ -1,9 +1,10 @@
 """``map.png``: a sweep's stability map over its first two axes.
 
 Cells (a grid) or points (random samples) are coloured by the force settling time of the
-converged points; bounded points are grey, diverged ones red crosses; points that the
-stability condition lambda_2 < Lambda_2 certifies are outlined in black. With one axis the map
-is a strip; with more than two, the points are projected onto the first two.
+converged points; bounded points are grey, diverged ones red crosses; points whose linearised
+error system the SDP certificate proves locally stable are outlined in black, those the
+paper's test certifies (in SI, or in its best units) in purple. With one axis the map is a
+strip; with more than two, the points are projected onto the first two.
 """
 
 from __future__ import annotations
@@ -44,15 +45,22 @@ def write_map(table: pa.Table, keys: list[str], path: str | Path) -> None:
     ax.scatter(x[bounded], y[bounded], c="0.6", s=_size(len(x)), marker="s", label="bounded, not settled")
     div = verdict == "diverged"
     ax.scatter(x[div], y[div], c="#e00000", s=_size(len(x)) * 0.8, marker="x", label="diverged")
-    flags = table.column("condition_holds").to_pylist() if "condition_holds" in table.column_names else []
-    if all(v is None for v in flags):
-        certified = "\nstability condition not evaluated (model error, sensing or limits)" if flags else ""
-    else:
-        holds = np.asarray([bool(v) for v in flags])
-        if holds.any():
-            ax.scatter(x[holds], y[holds], facecolors="none", edgecolors="black", s=_size(len(x)) * 1.6,
-                       marker="s", linewidths=1.2, label="Lambda_2 condition holds (certified)")
-        certified = f"\nthe stability condition lambda_2 < Lambda_2 certifies {holds.sum()}"
+    certified = ""
+    cols = table.column_names
+    for column, label, style in (("sdp_certified", "SDP: local stability certified", dict(marker="s", s=1.6)),
+                                 ("paper_holds", "paper's test holds (SI)", dict(marker="D", s=2.2)),
+                                 ("paper_best_holds", "paper's test holds (best units)", dict(marker="o", s=2.8))):
+        flags = table.column(column).to_pylist() if column in cols else []
+        if not flags or all(v is None for v in flags):
+            continue
+        mask = np.asarray([bool(v) for v in flags])
+        if mask.any():
+            ax.scatter(x[mask], y[mask], facecolors="none", edgecolors="black" if column == "sdp_certified" else
+                       "#b000b0", s=_size(len(x)) * style["s"], marker=style["marker"], linewidths=1.1, label=label)
+        certified += f"; {label}: {mask.sum()}"
+    if not certified:
+        certified = "; certificates not computed"
+    certified = "\n" + certified.lstrip("; ")
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1] if len(keys) > 1 else "")
     counts = ", ".join(f"{(verdict == v).sum()} {v}" for v in ("converged", "bounded", "diverged"))

@@ -31,8 +31,10 @@ __all__ = ["Sweep", "SWEEP_FILES"]
 
 SWEEP_FILES = ("sweep.yaml", "fingerprint.json", "chunks", "traces", "results.parquet", "map.png")  # a sweep's folder
 _RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "leader_law": pa.string(),
-                 "backend": pa.string(),
-                 "steps": pa.int64(), "saturated_steps": pa.int64(), "condition_holds": pa.bool_()}
+                 "backend": pa.string(), "steps": pa.int64(), "saturated_steps": pa.int64(),
+                 "paper_lambda2_kind": pa.string(), "paper_holds": pa.bool_(), "paper_best_holds": pa.bool_(),
+                 "paper_agrees": pa.bool_(), "sdp_certified": pa.bool_(), "sdp_holds_initial": pa.bool_(),
+                 "sdp_agrees": pa.bool_()}
 
 
 def _flat(d, prefix: str = "") -> dict:
@@ -176,7 +178,7 @@ class Sweep:
         results.parquet; None if ``stop_requested`` said to stop first (finished chunks stay)."""
         pending = self.pending()
         payload = [[self.configs[i].model_dump(mode="json") for i in self.chunks[c]] for c in pending]
-        results = engine(payload, self.spec.trace_every)
+        results = engine(payload, self.spec.trace_every, self.spec.certificates)
         try:
             for slot, (rows, trace) in results:
                 self.write_chunk(pending[slot], rows, trace)

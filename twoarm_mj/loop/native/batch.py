@@ -31,7 +31,8 @@ __all__ = ["NativeResults", "run_batch"]
 @dataclass(frozen=True)
 class NativeResults:
     """One point's results: ``res``, its ``tm_results`` as loop.c left them (done, code, value,
-    the streamed metrics of :func:`twoarm_mj.analysis.metrics.summarize_streamed`, lambda_2),
+    the streamed metrics of :func:`twoarm_mj.analysis.metrics.summarize_streamed`, the
+    quadratic forms' maxima),
     MuJoCo's ``warning`` that stopped it (text, or None), and its decimated rows ``kept``
     (rows, 8: step, F, E, tracking error), or None."""
 
@@ -72,8 +73,7 @@ def _warning_text(r: layout.Run) -> str | None:
 
 
 def run_batch(points: Sequence[LoopParams], *, nthread: int = 0, trace_every: int = 0,
-              bands: Sequence[tuple[float, float]], noise_floor: float = 0.0,
-              q0: Sequence[np.ndarray | None] | None = None,
+              bands: Sequence[tuple[float, float]], forms: Sequence[tuple | None] | None = None,
               progress: Callable[[int, int], None] | None = None) -> list[NativeResults]:
     """Run every point (built-in laws, one MJCF) to its end or divergence.
 
@@ -81,9 +81,9 @@ def run_batch(points: Sequence[LoopParams], *, nthread: int = 0, trace_every: in
         nthread: the batch's threads (0: all CPUs).
         trace_every: keep every n-th row of each point (0: none).
         bands: each point's force band [N] and position band [m] (:mod:`twoarm_mj.analysis.metrics`).
-        noise_floor: rows whose ||X|| + ||Y|| is below this fraction of its peak are left out of
-            the streamed lambda_2 (:mod:`twoarm_mj.analysis.lyapunov`).
-        q0: each point's Q(t,0,0) (steps, 6) to stream lambda_2 against, or None.
+        forms: each point's (W_level (12, 12), W_tail (12, 12), tail_start) or None: the largest
+            z^T W_level z over the run and z^T W_tail z from row tail_start on are streamed
+            (z = [E; F; E'; F'], :mod:`twoarm_mj.analysis.stability`).
         progress: called with (windows done, windows in all).
     """
     lib = load()
@@ -95,9 +95,11 @@ def run_batch(points: Sequence[LoopParams], *, nthread: int = 0, trace_every: in
         cdata = None if p.controller_model is None else p.initial_data(p.controller_model)
         cdatas.append(cdata)
         r = fill(runs[i], p, cdata)
-        (r.par.force_band, r.par.position_band), r.par.noise_floor = bands[i], noise_floor
-        if q0 is not None and q0[i] is not None:
-            r.inp.q0 = ptr(q0[i])
+        r.par.force_band, r.par.position_band = bands[i]
+        if forms is not None and forms[i] is not None:
+            W_level, W_tail, tail_start = forms[i]
+            r.par.level_on, r.par.tail_start = 1, int(tail_start)
+            r.par.level_form[:], r.par.tail_form[:] = np.ravel(W_level).tolist(), np.ravel(W_tail).tolist()
         kept.append(np.full((-(-p.steps // trace_every), 8), np.nan) if trace_every else None)
         if trace_every:
             r.par.trace_every, r.inp.kept = trace_every, ptr(kept[i])

@@ -294,5 +294,5 @@ def fill(r: layout.Run, p: LoopParams, controller_data: mujoco.MjData | None = N
     r.st.alive = 1
     r.res.max_f = r.res.max_track = r.res.max_joint = -math.inf
     r.res.last_f = r.res.last_p = -1
-    r.res.lambda_2 = math.nan
+    r.res.max_level = r.res.tail_max = -math.inf
     return r

@@ -36,7 +36,9 @@ PARTS = {
         ("limit_b", "double", 3), ("limit_a", "double", 3),  # torque limits (inf: none)
         ("det_scale", "double", 1), ("vmax", "double", 1), ("fmax", "double", 1), ("det_tol", "double", 1),
         ("lengths", "double", 3), ("origin_b", "double", 2), ("half_object", "double", 1),  # desired pose
-        ("force_band", "double", 1), ("position_band", "double", 1), ("noise_floor", "double", 1),  # metrics
+        ("force_band", "double", 1), ("position_band", "double", 1),  # metrics of batched runs
+        ("level_on", "int", 1), ("tail_start", "int", 1),  # quadratic forms of z = [E; F; E'; F'] streamed:
+        ("level_form", "double", 144), ("tail_form", "double", 144),  # max over the run, max from tail_start
         ("controller_model", "const mjModel*", 1), ("controller_data", "mjData*", 1),  # NULL: the plant's
     ]),
     "tm_inputs": ("inp", [
@@ -44,20 +46,18 @@ PARTS = {
         ("times", "const double*", 1), ("q_des", "const double*", 1), ("qd_des", "const double*", 1),
         ("qdd_des", "const double*", 1), ("dist_b", "const double*", 1), ("dist_a", "const double*", 1),  # NULL: none
         ("noise", "const double*", 1),  # NULL: no sensor noise
-        ("q0", "const double*", 1),  # (steps, 6) Q(t,0,0) for the streamed lambda_2, or NULL
         ("rows", "double*", 1),  # single runs: the window's trace rows (window, TM_NCOL)
         ("kept", "double*", 1),  # batched runs: (ceil(steps / trace_every), 8) decimated rows, or NULL
     ]),
     "tm_state": ("st", [
         ("k", "int", 1), ("started", "int", 1), ("det0_set", "int", 1), ("filt_set", "int", 1),
         ("alive", "int", 1), ("det0", "double", 1), ("F_filt", "double", 3), ("F_dot_filt", "double", 3),
-        ("peak", "double", 1),
     ]),
     "tm_results": ("res", [
         ("done", "int", 1), ("code", "int", 1), ("saturated", "int", 1), ("last_f", "int", 1),
         ("last_p", "int", 1), ("warned", "int", len(BAD_WARNINGS)), ("warn_info", "int", len(BAD_WARNINGS)),
         ("value", "double", 1), ("max_f", "double", 1), ("max_track", "double", 1), ("max_joint", "double", 1),
-        ("final_f", "double", 1), ("final_track", "double", 1), ("lambda_2", "double", 1),
+        ("final_f", "double", 1), ("final_track", "double", 1), ("max_level", "double", 1), ("tail_max", "double", 1),
     ]),
 }
 # C type -> (ctypes type, kind code that loop.c's tm_field reports via _Generic)

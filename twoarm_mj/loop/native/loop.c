@@ -2,8 +2,8 @@
  *
  * step.c computes one control step (terms, laws, checks); this file runs steps: the split of
  * mj_step around the laws, the single run's trace rows, MuJoCo's warnings, and the batched
- * runs' streamed aggregates (twoarm_mj/analysis/metrics.py, and the along-run lambda_2 of
- * lyapunov.py). tm_run, the codes and the column groups are declared in layout.py (run.h is
+ * runs' streamed aggregates (twoarm_mj/analysis/metrics.py, and the quadratic forms of
+ * stability.py). tm_run, the codes and the column groups are declared in layout.py (run.h is
  * generated from it). tests/test_native.py holds this loop to the reference to about 1e-11 (C
  * and numpy round sums differently); the inputs (desired motion, disturbances, sensor noise)
  * come from Python in windows.
@@ -135,40 +135,15 @@ int tm_run_steps(const mjModel* m, mjData* d, tm_run* r, int k1) {
   return 0;
 }
 
-/* lyapunov.estimate_lambda_2, streamed: ||Q - Q(t,0,0)|| / (||X|| + ||Y||) of row k */
-static void lambda_row(const mjModel* m, mjData* d, tm_run* r, const step_t* s, int k) {
-  const tm_params* P = &r->par;
-  const terms_t* t = &s->plant;
-  const double* qd_b = d->qvel + P->vb;
-  int w = k - r->inp.k0;
-  double q[6], t1[3], t2[3];
-  double ur[3] = {s->u[0] + s->react[0], s->u[1] + s->react[1], s->u[2] + s->react[2]};
-  mv(t->J_g, ur, t1);
-  mv(t->J_g_dot, qd_b, t2);
-  for (int i = 0; i < 3; i++) {
-    q[i] = s->react[i];
-    q[3 + i] = P->kpp[i] * (s->a_ff[i] - t1[i] - t2[i]);
+/* z^T W z for z = [E; F; E'; F'] (12) and W (12, 12) row-major */
+static double quad12(const double W[144], const double z[12]) {
+  double v = 0.0;
+  for (int i = 0; i < 12; i++) {
+    double row = 0.0;
+    for (int j = 0; j < 12; j++) row += W[12*i + j] * z[j];
+    v += z[i] * row;
   }
-  if (r->inp.dist_b) {  /* the disturbances' share (error_system.py) */
-    double hb[3], ha[3];
-    solve_arm(m, d, P->vb, r->inp.dist_b + 3*w, hb);
-    solve_arm(m, d, P->va, r->inp.dist_a + 3*w, ha);
-    mv(t->J_a, ha, t1);
-    mv(t->J_g, hb, t2);
-    for (int i = 0; i < 3; i++) {
-      q[i] += hb[i];
-      q[3 + i] += P->kpp[i] * (t1[i] - t2[i]);
-    }
-  }
-  double dq2 = 0.0;
-  for (int i = 0; i < 6; i++) {
-    double v = q[i] - r->inp.q0[6*(size_t)k + i];
-    dq2 += v*v;
-  }
-  double scale = hypot(norm3(s->e), norm3(t->F)) + hypot(norm3(s->ed), norm3(t->F_dot));
-  r->st.peak = fmax(r->st.peak, scale);
-  double ratio = scale > P->noise_floor * r->st.peak ? sqrt(dq2) / scale : NAN;
-  r->res.lambda_2 = fmax(r->res.lambda_2, ratio);
+  return v;
 }
 
 /* metrics.summarize, streamed: the aggregates of row k */
@@ -199,7 +174,14 @@ static void aggregate(const mjModel* m, mjData* d, tm_run* r, const step_t* s, i
     put3(row, 4, s->e);
     row[7] = track;
   }
-  if (r->inp.q0) lambda_row(m, d, r, s, k);
+  if (P->level_on) {  /* stability.py: the SDP certificate's V and the paper test's tail norm */
+    double z[12];
+    for (int i = 0; i < 3; i++) {
+      z[i] = s->e[i]; z[3 + i] = s->plant.F[i]; z[6 + i] = s->ed[i]; z[9 + i] = s->plant.F_dot[i];
+    }
+    R->max_level = fmax(R->max_level, quad12(P->level_form, z));
+    if (k >= P->tail_start) R->tail_max = fmax(R->tail_max, quad12(P->tail_form, z));
+  }
   R->done = k + 1;
 }
 

@@ -181,8 +181,14 @@ void control(const mjModel* m, mjData* d, tm_run* r, int k, step_t* s) {
     mv(ctl->J_g_dot, qd_b, t2);
     for (int i = 0; i < 3; i++) s->a_ff[i] = t1[i] + t2[i];
   }
-  double x_acc[3];
-  mv(ctl->J_a_dot, qd_a, t1);
+  double x_acc[3], rate[3];
+  if (P->follower_law == TM_PAPER) {  /* c = J_a' J_a^-1 K_pp^-1 F': only F''s part of J_a' q_a' */
+    for (int i = 0; i < 3; i++) rate[i] = F_dot_meas[i] / P->controller_kpp[i];
+    if (solve3(ctl->J_a, rate, y)) mv(ctl->J_a_dot, y, t1);
+    else for (int i = 0; i < 3; i++) t1[i] = NAN;
+  } else {  /* c = J_a' q_a' */
+    mv(ctl->J_a_dot, qd_a, t1);
+  }
   for (int i = 0; i < 3; i++) {
     double v = -P->kdf[i]*F_dot_meas[i] - P->kpf[i]*s->F_meas[i];
     x_acc[i] = v / P->controller_kpp[i] + s->a_ff[i] - t1[i];

@@ -1,0 +1,185 @@
+"""A certificate beyond the paper's: a quadratic Lyapunov function found by a semidefinite program.
+
+For the error system linearised along the desired motion (:mod:`~twoarm_mj.analysis.linearization`),
+``z' = M(t) z + q(t) + r(t, z)`` with q = Q(t, 0, 0) (disturbances included) and r the rest,
+find, in coordinates z~ = S z balanced by the Lyapunov solution of the mean M (Bartels-Stewart,
+S its square root; every norm below is taken there),
+
+    P >= 0,   M(t_i)^T P + P M(t_i) <= -I   at every sampled t_i,   minimising lambda_max(P)
+
+with Clarabel (an interior-point solver for conic programs) on P's 78 unknowns, called
+directly rather than through cvxpy: the same solver and solution, without cvxpy's second of
+import in every worker process. Clarabel may stop at "AlmostSolved" on these nearly
+degenerate programs; nothing is taken on its word, since the LMIs are checked at the solution. The LMIs are
+then checked again at each sample (their worst margin ``m``, about 1). What is proven, for
+V = z^T P z, under the assumptions named:
+
+- **Between samples.** The LMI is affine in M, so it holds on the segment between two samples;
+  assuming M(t) bends no more between samples than its second differences there say, it stays
+  within ``eps`` = max ||M_{i+1} - 2 M_i + M_{i-1}|| / 8 of that segment (a jump, at the end of
+  the move, is sampled on both sides). The disturbances' gain varies with the state by at most
+  ``L1`` ||z|| (sampled). With beta = m - 2 (eps + L1) lambda_max(P) > 0 the linearisation decays:
+  **local exponential stability**, ||z|| ~ exp(-alpha t), alpha = beta / (2 lambda_max) [1/s].
+- **A region.** With ||r(t, z)|| <= L1 ||z|| + L ||z||^2 for ||z|| <= rho (L sampled on spheres,
+  times SAFETY) and ||q(t)|| <= q_max, V' < 0 on every level set V = c with
+  lambda_max r1^2 < c < lambda_min r2^2, r1,2 the roots of beta r - 2 lambda_max (L r^2 + q_max).
+  So V <= c_roa (the largest such c inside rho) is invariant: a run that starts in it stays in
+  it, and ends in V <= c_ult (the smallest), the ultimate bound of the persistent part of q;
+  where q vanishes, V -> 0.
+
+The certificate does not depend on the units of time or force: P absorbs any scaling of z.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.linalg as sl
+import scipy.sparse as sp
+
+__all__ = ["SDPCertificate", "Balanced", "lyapunov_sdp", "balance_and_solve", "invariant_levels", "SAFETY"]
+
+SAFETY = 2.0  # the sampled remainder bounds are multiplied by this
+
+
+@dataclass(frozen=True)
+class SDPCertificate:
+    """The semidefinite certificate of a config (see the module docstring).
+
+    Attributes:
+        certified: local exponential stability is proven (beta > 0).
+        decay_rate: alpha [1/s].  margin, eps, L1, beta: as in the module docstring.
+        lambda_min, lambda_max: of P.  samples: the linearisation times.
+        L, rho: the remainder bound and the radius it holds to.  q_max: max ||Q(t, 0, 0)||.
+        level, ultimate_level: c_roa and c_ult (None without an invariant level set).
+        status: the solver's word.  P: (12, 12) the Lyapunov matrix, or None.
+    """
+
+    certified: bool
+    decay_rate: float | None
+    margin: float | None
+    eps: float
+    L1: float
+    beta: float | None
+    lambda_min: float | None
+    lambda_max: float | None
+    samples: int
+    L: float | None
+    rho: float | None
+    q_max: float
+    level: float | None
+    ultimate_level: float | None
+    status: str
+    P: np.ndarray | None = None
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out.pop("P")
+        return out
+
+
+def _basis(n: int) -> list[np.ndarray]:
+    out = []
+    for j in range(n):
+        for i in range(j + 1):
+            E = np.zeros((n, n))
+            E[i, j] = E[j, i] = 1.0
+            out.append(E)
+    return out
+
+
+def _svec(X: np.ndarray) -> np.ndarray:
+    """Clarabel's PSD-triangle vector: the upper triangle column by column, off-diagonals x sqrt(2)."""
+    i, j = np.triu_indices(len(X))
+    order = np.lexsort((i, j))  # column-major over the upper triangle
+    i, j = i[order], j[order]
+    return X[i, j] * np.where(i == j, 1.0, math.sqrt(2.0))
+
+
+def lyapunov_sdp(M: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """P >= 0 with M_i^T P + P M_i <= -I for all i (M: (K, n, n)), minimising lambda_max(P);
+    (P or None, the solver's status)."""
+    import clarabel  # noqa: PLC0415 - only where a certificate is computed
+
+    K, n, _ = M.shape
+    basis = _basis(n)
+    nv, d = len(basis) + 1, n * (n + 1) // 2  # P's entries, then t >= lambda_max(P)
+    eye = _svec(np.eye(n))
+    svecs = np.column_stack([_svec(E) for E in basis])
+    blocks = [np.column_stack([_svec(Mi.T @ E + E @ Mi) for E in basis] + [np.zeros(d)]) for Mi in M]
+    blocks += [np.column_stack([-svecs, np.zeros(d)]), np.column_stack([svecs, -eye])]  # P >= 0, t I - P >= 0
+    b = np.concatenate([-eye] * K + [np.zeros(d), np.zeros(d)])
+    q = np.zeros(nv)
+    q[-1] = 1.0
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    sol = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), q, sp.csc_matrix(np.vstack(blocks)), b,
+                                 [clarabel.PSDTriangleConeT(n)] * (K + 2), settings).solve()
+    status = str(sol.status).split(".")[-1]
+    if status not in ("Solved", "AlmostSolved"):
+        return None, status
+    return sum(xj * E for xj, E in zip(np.asarray(sol.x)[:-1], basis)), status
+
+
+def invariant_levels(lmin: float, lmax: float, beta: float, L: float, q_max: float,
+                     rho: float) -> tuple[float | None, float | None]:
+    """(c_roa, c_ult) of the module docstring, or (None, None) if no level set is invariant."""
+    if beta <= 0 or not math.isfinite(q_max):
+        return None, None
+    disc = beta**2 - 16 * lmax**2 * L * q_max
+    if disc <= 0:
+        return None, None
+    r1 = (beta - math.sqrt(disc)) / (4 * lmax * L) if L > 0 else 2 * lmax * q_max / beta
+    r2 = (beta + math.sqrt(disc)) / (4 * lmax * L) if L > 0 else math.inf
+    lo, hi = lmax * r1**2, min(lmin * r2**2, lmin * rho**2)
+    return (hi, lo) if lo < hi else (None, None)
+
+
+@dataclass(frozen=True)
+class Balanced:
+    """The SDP's solution in balanced coordinates z~ = S z (S = P0^1/2, P0 the Lyapunov solution
+    of the mean M): V = z~^T P z~; ``margin`` the LMIs' worst margin at the samples, ``eps`` the
+    gaps' bound (module docstring); lambda_min, lambda_max of P."""
+
+    S: np.ndarray
+    Si: np.ndarray
+    P: np.ndarray
+    margin: float
+    eps: float
+    lambda_min: float
+    lambda_max: float
+
+
+def balance_and_solve(M: np.ndarray, pieces: np.ndarray) -> tuple[Balanced | None, str]:
+    """Solve the SDP for the closed-loop matrices M (K, 12, 12), in balanced coordinates.
+
+    Args:
+        pieces: (K,) which smooth piece of M(t) each sample lies on (second differences are
+            taken within a piece only).
+    """
+    try:
+        with warnings.catch_warnings():  # a mean M with eigenvalues summing to 0 is not stable: said below
+            warnings.simplefilter("ignore", RuntimeWarning)
+            P0 = sl.solve_continuous_lyapunov(M.mean(axis=0).T, -np.eye(M.shape[1]))
+        w, V = np.linalg.eigh((P0 + P0.T) / 2)
+    except (ValueError, np.linalg.LinAlgError):
+        return None, "the mean linearisation is not stable"
+    if not np.isfinite(w).all() or w.min() <= 0:
+        return None, "the mean linearisation is not stable"
+    S, Si = V @ np.diag(np.sqrt(w)) @ V.T, V @ np.diag(1 / np.sqrt(w)) @ V.T
+    Mt = np.einsum("ij,kjl,lm->kim", S, M, Si)
+    P, status = lyapunov_sdp(Mt)
+    if P is None:
+        return None, status
+    margin = -max(float(np.linalg.eigvalsh(Mi.T @ P + P @ Mi).max()) for Mi in Mt)
+    eps = 0.0
+    for i in range(1, len(Mt) - 1):
+        if pieces[i - 1] == pieces[i] == pieces[i + 1]:
+            eps = max(eps, float(np.linalg.norm(Mt[i + 1] - 2 * Mt[i] + Mt[i - 1], 2)) / 8)
+    lam = np.linalg.eigvalsh(P)
+    if lam[0] <= 0:
+        return None, f"{status}, but P is not positive definite"
+    return Balanced(S, Si, P, margin, eps, float(lam[0]), float(lam[-1])), status
