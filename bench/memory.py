@@ -4,7 +4,8 @@ so a long run should cost about what a short one does.
     python bench/memory.py [--seconds 600] [--config configs/fig3_critical.yaml] [--recording]
 
 Runs the config for 2 s and for ``--seconds`` (600 s is 1.2 M control steps at 0.5 ms), each in
-a fresh process, and prints each one's peak RSS (the child's ``ru_maxrss``), wall time, and
+a fresh process, and prints each one's peak RSS (the child's own high-water mark, VmHWM; ``ru_maxrss`` would start
+at the forking parent's size), wall time, and
 the difference. A trace held in memory would add about 0.4 KB per step (480 MB for 600 s).
 """
 
@@ -17,9 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
-CHILD = ("import resource, runpy, sys; sys.argv = ['twoarm-mj', *sys.argv[1:]]\n"
+CHILD = ("import runpy, sys; sys.argv = ['twoarm-mj', *sys.argv[1:]]\n"
          "try:\n    runpy.run_module('twoarm_mj', run_name='__main__')\n"
-         "finally:\n    print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)")
+         "finally:\n    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+         "    print('PEAK', hwm.split()[1], file=sys.stderr)")
 
 
 def peak(config: str, seconds: float, out: Path, recording: bool) -> tuple[float, float]:

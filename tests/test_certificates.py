@@ -5,10 +5,12 @@ that diverges or leaves its bound (docs/stability.md)."""
 from __future__ import annotations
 
 import math
+import warnings
 
 import mujoco
 import numpy as np
 import pytest
+import scipy.linalg
 
 from conftest import ROOT
 from twoarm_mj.analysis.certificates import certify, initial_error
@@ -17,7 +19,7 @@ from twoarm_mj.analysis.error_system import reconstruct
 from twoarm_mj.analysis.plant import analysis_model
 from twoarm_mj.analysis.evaluate import evaluate
 from twoarm_mj.analysis.linearization import linearize
-from twoarm_mj.analysis.sdp import balance_and_solve, invariant_levels, lyapunov_sdp
+from twoarm_mj.analysis.sdp import SAFETY, balance_and_solve, invariant_levels, lyapunov_sdp
 from twoarm_mj.loop import simulate
 from twoarm_mj.model.kinematics import initial_state
 from twoarm_mj.model.loading import load_config
@@ -116,9 +118,14 @@ def test_the_sdp_proves_what_it_solves_for():
     unstable = np.array([np.diag([1.0, -1, -1, -1])])
     P, status = lyapunov_sdp(unstable)
     assert P is None and status != "Solved"
-    # one matrix, sampled twice: the gaps cost nothing and the margin is the LMI's
-    bal, _ = balance_and_solve(np.array([stable[0]] * 3), np.zeros(3, int))
+    # one matrix, sampled three times: the gaps cost nothing and the margin is the LMI's
+    same = np.array([stable[0]] * 3)
+    bal, _ = balance_and_solve(same, same[:2], same[:2])
     assert bal.eps == 0.0 and bal.margin == pytest.approx(1.0, abs=1e-5)
+    # a midpoint off its chord: eps says by how much (SAFETY times, in balanced coordinates)
+    bent = same[:1] + 0.1 * np.eye(4)
+    bal, _ = balance_and_solve(same[:2], bent, same[:1])
+    assert bal.eps == pytest.approx(SAFETY * np.linalg.norm(bal.S @ (0.1 * np.eye(4)) @ bal.Si, 2))
 
 
 def test_the_invariant_levels_by_hand():
@@ -164,19 +171,61 @@ def _sample(path, k: int) -> list:
     return [configs[i] for i in np.linspace(0, len(configs) - 1, k).round().astype(int)]
 
 
-def test_no_certificate_certifies_a_run_that_diverges_or_leaves_its_bound():
-    """A sample of every sweep in sweeps/, run to its full duration, and Fig. 5 (diverges): every
-    certificate whose region holds the initial error is borne out (studies/certificates.py runs
-    every point)."""
-    configs = [c for path in sorted((ROOT / "sweeps").glob("*.yaml")) for c in _sample(path, 3)]
-    configs += [load_config(ROOT / "configs/fig5_small_gains.yaml"),
-                load_config(None, [*HEAVY, "task.initial_force=[1, 0.5, 0.1]", "sim.duration=1.5"])]
+EXTRA = {"fig5 diverges": ["leader.kp=100", "follower.kp=100", "leader.kd=20", "follower.kd=20"],
+         "heavy, 1 N": [*HEAVY, "task.initial_force=[1, 0.5, 0.1]", "sim.duration=1.5"]}
+CHECKS = [*(p.stem for p in sorted((ROOT / "sweeps").glob("*.yaml"))), *EXTRA]
+
+
+@pytest.mark.parametrize("case", CHECKS)
+def test_no_certificate_certifies_a_run_that_diverges_or_leaves_its_bound(case):
+    """The first and last point of every sweep in sweeps/, run to its full duration, a diverging
+    Fig. 5 and a heavy scene inside its region: every certificate whose region holds the initial
+    error is borne out (studies/certificates.py runs every point)."""
+    path = ROOT / "sweeps" / f"{case}.yaml"
+    configs = _sample(path, 2) if path.exists() else [load_config(None, EXTRA[case])]
     rows, _ = run_chunk([c.model_dump(mode="json") for c in configs])
-    checked = 0
     for row in rows:
         for name in ("paper", "sdp"):
             assert row[f"{name}_agrees"] is not False, (name, row)
         if row["verdict"] == "diverged":
             assert not row["sdp_holds_initial"] and not row["paper_holds"] and not row["paper_best_holds"]
-        checked += row["sdp_holds_initial"] + bool(row["paper_holds"] or row["paper_best_holds"])
-    assert "diverged" in {r["verdict"] for r in rows} and checked >= 1, "the sample exercises the check"
+    if case in EXTRA:  # the sample exercises both outcomes
+        assert rows[0]["verdict"] == "diverged" if case == "fig5 diverges" else rows[0]["sdp_agrees"] is True
+
+
+@pytest.mark.parametrize("sets", [[], ["task.move_time=0.15"], ["follower.law=decoupled", "task.move_time=0.15"],
+                                  ["sim.duration=1.0", "task.move_time=1.0"]],
+                         ids=["fig3", "fast move", "fast move, decoupled", "run ends with the move"])
+def test_the_decay_rate_holds_between_the_samples_on_a_fine_grid(sets):
+    """The certificate claims V' <= -2 alpha V along the linearisation at every t: check it at
+    320 times (a fast move bends M(t) between samples; it must then not be certified)."""
+    cfg = load_config(None, sets)
+    sdp = certify(cfg).sdp
+    if not sdp.certified:
+        assert sets == ["task.move_time=0.15"], "the paper law's 0.15 s move bends too fast to certify"
+        return
+    T = cfg.task.move_time
+    t = np.concatenate([np.linspace(0, np.nextafter(T, 0), 301), np.linspace(T, cfg.sim.duration, 20)])
+    for M in linearize(Coupling(cfg, disturbed=False), t).M:
+        rate = scipy.linalg.eigh(M.T @ sdp.P + sdp.P @ M, sdp.P, eigvals_only=True).max()
+        assert rate <= -2 * sdp.decay_rate * (1 - 1e-6)
+
+
+def test_the_disturbances_gain_is_bounded_from_their_peaks_not_their_samples():
+    """A 10 Hz sine is zero at every 0.2 s sample: its state dependence must count all the same."""
+    def L1(frequency):
+        cfg = load_config(None, [*HEAVY, f"disturbance.leader=[{{kind: sine, amplitude: 3, frequency: {frequency}}}]"])
+        return certify(cfg).sdp.L1
+
+    assert L1(10.0) == pytest.approx(L1(9.7), rel=0.05) and L1(10.0) > 1.0
+
+
+def test_no_initial_force_and_a_model_error_are_handled_as_the_theorems_say():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no 0/0 on the way
+        p = certify(load_config(None, ["follower.law=decoupled", "task.initial_force=[0, 0, 0]"])).paper
+    assert math.isfinite(p.lambda_2) and math.isfinite(p.best_lambda_2) and not p.persists
+    # the controllers' wrong object mass leaves Q(t, 0, 0) at rest: Theorem 2, not 1
+    cfg = load_config(ROOT / "configs/mismatch_object_mass.yaml")
+    assert certify(cfg).paper.persists
+    assert evaluate(simulate(cfg)).stability["paper"]["theorem"] == 2

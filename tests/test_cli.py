@@ -140,7 +140,7 @@ def test_an_internal_error_exits_1_without_a_traceback(tmp_path, root, monkeypat
 def test_analyze_prints_both_certificates_with_their_regions_and_the_summary_has_them(tmp_path, root):
     res = invoke("analyze", root / "configs/fig3_critical.yaml", "--runs", tmp_path)
     assert res.exit_code == 0, res.output
-    for text in ("Lambda_2", "region", "V(z) <= V(z0)", "lambda_2, SI", "best units", "no units certify",
+    for text in ("Lambda_2", "region", "the linear bound already fails", "lambda_2, SI", "best units", "no units certify",
                  "along this run", "never a certificate", "the semidefinite certificate", "decay rate", "agree"):
         assert text in res.stdout, text
     stab = json.loads((tmp_path / "fig3_critical" / "summary.json").read_text())["stability"]

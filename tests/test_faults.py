@@ -185,7 +185,8 @@ def test_without_an_atomic_exchange_ctrl_c_between_the_two_renames_waits_for_the
 def _sweep_file(tmp_path: Path, root: Path, points: int = 6) -> Path:
     sweep = tmp_path / "s.yaml"
     sweep.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"), "set": ["sim.duration=0.3"],
-                                     "grid": {"follower.kd": list(range(20, 20 + 10 * points, 10))}, "chunk": 1}))
+                                     "grid": {"follower.kd": list(range(20, 20 + 10 * points, 10))}, "chunk": 1,
+                                     "certificates": False}))  # the physics alone: this is about the files
     return sweep
 
 

@@ -103,13 +103,20 @@ class Coupling:
         mujoco.mj_fwdVelocity(m, d)
         return True
 
-    def __call__(self, t: np.ndarray, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Q (N, 6) at the states (t (N,), X (N, 6), Y (N, 6)), and which of them exist (N,) bool."""
+    def __call__(self, t: np.ndarray, X: np.ndarray, Y: np.ndarray,
+                 dist: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Q (N, 6) at the states (t (N,), X (N, 6), Y (N, 6)), and which of them exist (N,) bool;
+        ``dist`` (6,) [D_b; D_a], if given, is the disturbance at every state instead of D(t)."""
         cfg, p = self.cfg, self.p
         t = np.asarray(t, float)
         q_d, qd_d, qdd_d = cubic(p.q_start, p.q_goal, cfg.task.move_time, t)
-        dist_b = disturbance_series(cfg.disturbance, "leader", t) if self.disturbed else np.zeros((len(t), 3))
-        dist_a = disturbance_series(cfg.disturbance, "follower", t) if self.disturbed else np.zeros((len(t), 3))
+        if dist is not None:
+            dist_b, dist_a = np.tile(dist[:3], (len(t), 1)), np.tile(dist[3:], (len(t), 1))
+        elif self.disturbed:
+            dist_b, dist_a = disturbance_series(cfg.disturbance, "leader", t), disturbance_series(cfg.disturbance,
+                                                                                                  "follower", t)
+        else:
+            dist_b = dist_a = np.zeros((len(t), 3))
         Q, valid = np.full((len(t), 6), np.nan), np.zeros(len(t), bool)
         mujoco.set_mju_user_warning(lambda text: None)  # far states may warn; their Q says so
         try:

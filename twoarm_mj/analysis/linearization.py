@@ -18,7 +18,7 @@ import numpy as np
 
 from twoarm_mj.analysis.coupling import Coupling
 
-__all__ = ["Linearization", "time_grid", "linearize", "remainder", "STEP"]
+__all__ = ["Linearization", "time_grid", "linearize", "remainder", "disturbance_gain", "midpoints", "STEP"]
 
 STEP = np.array([1e-6] * 3 + [1e-5] * 3 + [1e-5] * 3 + [1e-4] * 3)  # [rad, N, rad/s, N/s]: E, F, E', F'
 
@@ -35,6 +35,8 @@ def time_grid(cfg, *, grid: float = 0.1, rest_grid: float = 0.5) -> tuple[np.nda
     rest_grid = max(rest_grid, (end - T) / REST_SAMPLES)
     if end <= T:
         move = np.linspace(0.0, end, max(2, int(np.ceil(end / grid)) + 1))
+        if end == T:
+            move[-1] = np.nextafter(T, 0.0)  # at T itself q_d is already at rest
         return move, np.zeros(len(move), int)
     move = np.linspace(0.0, T, max(2, int(np.ceil(T / grid)) + 1))
     move[-1] = np.nextafter(T, 0.0)  # the left limit at the end of the move
@@ -54,16 +56,17 @@ class Linearization:
     G: np.ndarray
 
 
-def linearize(coupling: Coupling, times: np.ndarray) -> Linearization:
-    """A(t) by central differences of Q at z = 0 (steps :data:`STEP`); ValueError if the desired
-    motion itself, or a state next to it, is not a state the arms can be in, or Q is not finite there."""
+def linearize(coupling: Coupling, times: np.ndarray, dist: np.ndarray | None = None) -> Linearization:
+    """A(t) by central differences of Q at z = 0 (steps :data:`STEP`), under the coupling's own
+    disturbance or the constant ``dist`` (6,); ValueError if the desired motion itself, or a
+    state next to it, is not a state the arms can be in, or Q is not finite there."""
     K = len(times)
     z = np.zeros((K, 25, 12))
     for j in range(12):
         z[:, 1 + 2 * j, j], z[:, 2 + 2 * j, j] = STEP[j], -STEP[j]
     t = np.repeat(times, 25)
     flat = z.reshape(-1, 12)
-    Q, valid = coupling(t, flat[:, :6], flat[:, 6:])
+    Q, valid = coupling(t, flat[:, :6], flat[:, 6:], dist)
     if not valid.all():
         raise ValueError(f"the desired motion leaves the arms' reach near t = {t[~valid][0]:.3g} s")
     if not np.isfinite(Q).all():
@@ -103,3 +106,27 @@ def remainder(coupling: Coupling, lin: Linearization, S: np.ndarray, Si: np.ndar
         ratio[i] = float(norms.max()) / rho if norms.size else np.inf
         seen[i] = float(valid.mean())
     return ratio, seen
+
+
+def disturbance_gain(undisturbed: Coupling, lin: Linearization, peaks: np.ndarray, S: np.ndarray,
+                     Si: np.ndarray) -> float:
+    """A bound on how much the disturbances' effect varies with the state, as z -> 0, in balanced
+    coordinates: Q = Q_u + B(q) D, and d(B D)/dz = sum_j D_j dB_j/dz, so its norm is at most
+    sum_j max_t |D_j(t)| max_i ||S [0; dB_j/dz(t_i)] S^-1||, with dB_j/dz from the linearisation
+    under a unit disturbance j and ``peaks`` (6,) = max_t |D_j(t)| over every control step."""
+    total = 0.0
+    for j in np.flatnonzero(peaks):
+        unit = np.zeros(6)
+        unit[j] = 1.0
+        dA = linearize(undisturbed, lin.times, unit).A - lin.A
+        blk = np.zeros((len(lin.times), 12, 12))
+        blk[:, 6:] = dA
+        total += float(peaks[j]) * max(float(np.linalg.norm(S @ b @ Si, 2)) for b in blk)
+    return total
+
+
+def midpoints(times: np.ndarray, pieces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The midpoints between consecutive samples on the same smooth piece, and the index of each
+    one's left sample."""
+    left = np.flatnonzero(pieces[1:] == pieces[:-1])
+    return (times[left] + times[left + 1]) / 2, left

@@ -25,7 +25,7 @@ import numpy as np
 
 from twoarm_mj.analysis.error_system import ErrorSystem
 
-__all__ = ["GainConstants", "gain_constants", "threshold", "lyapunov", "Along", "NOISE_FLOOR", "TAIL"]
+__all__ = ["GainConstants", "gain_constants", "threshold", "ball_radius", "lyapunov", "Along", "NOISE_FLOOR", "TAIL"]
 
 NOISE_FLOOR = 1e-6  # rows with ||X|| + ||Y|| below this fraction of its peak: left out of the along-run ratio
 TAIL = 0.2  # "ultimately": the last 20 % of the run
@@ -56,6 +56,13 @@ def threshold(C, G, tau=1.0):
     C, G, tau = np.asarray(C, float), np.asarray(G, float), np.asarray(tau, float)
     lc, lmc, lg = tau * C.min(), tau * C.max(), tau**2 * G.min()
     return 0.5 * np.minimum(lg, 1.0) * lc / np.maximum(2.0, lmc)
+
+
+def ball_radius(k: "GainConstants", lambda_2: float, q0_max: float) -> float:
+    """Eq. 35: r = lambda_3 Q_max / (sqrt(2) lambda_5), outside which V' < 0 (inf unless
+    lambda_5 = 1/2 min(lambda_c lambda_g - 2 lambda_2 lambda_3, lambda_c - 2 lambda_2 lambda_3) > 0)."""
+    lam5 = 0.5 * min(k.lambda_c * k.lambda_g - 2 * lambda_2 * k.lambda_3, k.lambda_c - 2 * lambda_2 * k.lambda_3)
+    return k.lambda_3 * q0_max / (np.sqrt(2.0) * lam5) if lam5 > 0 else float("inf")
 
 
 def gain_constants(C, G) -> GainConstants:

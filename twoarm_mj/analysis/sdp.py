@@ -14,14 +14,19 @@ degenerate programs; nothing is taken on its word, since the LMIs are checked at
 then checked again at each sample (their worst margin ``m``, about 1). What is proven, for
 V = z^T P z, under the assumptions named:
 
-- **Between samples.** The LMI is affine in M, so it holds on the segment between two samples;
-  assuming M(t) bends no more between samples than its second differences there say, it stays
-  within ``eps`` = max ||M_{i+1} - 2 M_i + M_{i-1}|| / 8 of that segment (a jump, at the end of
-  the move, is sampled on both sides). The disturbances' gain varies with the state by at most
-  ``L1`` ||z|| (sampled). With beta = m - 2 (eps + L1) lambda_max(P) > 0 the linearisation decays:
-  **local exponential stability**, ||z|| ~ exp(-alpha t), alpha = beta / (2 lambda_max) [1/s].
-- **A region.** With ||r(t, z)|| <= L1 ||z|| + L ||z||^2 for ||z|| <= rho (L sampled on spheres,
-  times SAFETY) and ||q(t)|| <= q_max, V' < 0 on every level set V = c with
+- **Between samples.** The LMI is affine in M, so it holds on the chord between two samples.
+  M(t) is also evaluated at every midpoint: the LMIs' margin ``m`` is the worst over samples
+  and midpoints, and assuming M(t) strays from the chord by no more than SAFETY times what it
+  does at the midpoint (where a smooth curve strays most), it stays within ``eps`` of it (a
+  jump, at the end of the move, is sampled on both sides). The disturbances' effect varies with
+  the state by at most ``L1`` ||z|| (:func:`~twoarm_mj.analysis.linearization.disturbance_gain`,
+  from their peaks over every control step). With beta = m - 2 (eps + L1) lambda_max(P) > 0 the
+  linearisation decays: **local exponential stability**, ||z|| ~ exp(-alpha t),
+  alpha = beta / (2 lambda_max) [1/s]. (Continuous time: the zero-order hold of the torques over
+  a control period, and the integrator, are not part of the model.)
+- **A region.** With ||r(t, z)|| <= L1 ||z|| + L ||z||^2 for ||z|| <= rho (L sampled on spheres
+  without the disturbances, times SAFETY: their own state dependence is taken as linear) and
+  ||q(t)|| <= q_max (every control step), V' < 0 on every level set V = c with
   lambda_max r1^2 < c < lambda_min r2^2, r1,2 the roots of beta r - 2 lambda_max (L r^2 + q_max).
   So V <= c_roa (the largest such c inside rho) is invariant: a run that starts in it stays in
   it, and ends in V <= c_ult (the smallest), the ultimate bound of the persistent part of q;
@@ -81,22 +86,24 @@ class SDPCertificate:
         return out
 
 
-def _basis(n: int) -> list[np.ndarray]:
+def _basis(n: int) -> np.ndarray:
+    """(n (n+1) / 2, n, n): the symmetric unit matrices, P = sum_k x_k E_k."""
     out = []
     for j in range(n):
         for i in range(j + 1):
             E = np.zeros((n, n))
             E[i, j] = E[j, i] = 1.0
             out.append(E)
-    return out
+    return np.array(out)
 
 
 def _svec(X: np.ndarray) -> np.ndarray:
-    """Clarabel's PSD-triangle vector: the upper triangle column by column, off-diagonals x sqrt(2)."""
-    i, j = np.triu_indices(len(X))
+    """Clarabel's PSD-triangle vector of X (..., n, n): the upper triangle column by column,
+    off-diagonals x sqrt(2)."""
+    i, j = np.triu_indices(X.shape[-1])
     order = np.lexsort((i, j))  # column-major over the upper triangle
     i, j = i[order], j[order]
-    return X[i, j] * np.where(i == j, 1.0, math.sqrt(2.0))
+    return X[..., i, j] * np.where(i == j, 1.0, math.sqrt(2.0))
 
 
 def lyapunov_sdp(M: np.ndarray) -> tuple[np.ndarray | None, str]:
@@ -108,8 +115,8 @@ def lyapunov_sdp(M: np.ndarray) -> tuple[np.ndarray | None, str]:
     basis = _basis(n)
     nv, d = len(basis) + 1, n * (n + 1) // 2  # P's entries, then t >= lambda_max(P)
     eye = _svec(np.eye(n))
-    svecs = np.column_stack([_svec(E) for E in basis])
-    blocks = [np.column_stack([_svec(Mi.T @ E + E @ Mi) for E in basis] + [np.zeros(d)]) for Mi in M]
+    svecs = _svec(basis).T
+    blocks = [np.column_stack([_svec(Mi.T @ basis + basis @ Mi).T, np.zeros(d)]) for Mi in M]
     blocks += [np.column_stack([-svecs, np.zeros(d)]), np.column_stack([svecs, -eye])]  # P >= 0, t I - P >= 0
     b = np.concatenate([-eye] * K + [np.zeros(d), np.zeros(d)])
     q = np.zeros(nv)
@@ -121,7 +128,7 @@ def lyapunov_sdp(M: np.ndarray) -> tuple[np.ndarray | None, str]:
     status = str(sol.status).split(".")[-1]
     if status not in ("Solved", "AlmostSolved"):
         return None, status
-    return sum(xj * E for xj, E in zip(np.asarray(sol.x)[:-1], basis)), status
+    return np.tensordot(np.asarray(sol.x)[:-1], basis, axes=1), status
 
 
 def invariant_levels(lmin: float, lmax: float, beta: float, L: float, q_max: float,
@@ -153,12 +160,15 @@ class Balanced:
     lambda_max: float
 
 
-def balance_and_solve(M: np.ndarray, pieces: np.ndarray) -> tuple[Balanced | None, str]:
-    """Solve the SDP for the closed-loop matrices M (K, 12, 12), in balanced coordinates.
+def balance_and_solve(M: np.ndarray, mids: np.ndarray, chords: np.ndarray) -> tuple[Balanced | None, str]:
+    """Solve the SDP for the closed-loop matrices M (K, 12, 12) at the samples, in balanced
+    coordinates, and check it between them.
 
     Args:
-        pieces: (K,) which smooth piece of M(t) each sample lies on (second differences are
-            taken within a piece only).
+        mids: (J, 12, 12) M at the midpoints between consecutive samples of one smooth piece;
+            chords: (J, 12, 12) the mean of the two samples around each. The gap bound eps is
+            SAFETY times the largest ||S (M_mid - chord) S^-1||, and the LMIs' margin is the
+            worst over samples and midpoints.
     """
     try:
         with warnings.catch_warnings():  # a mean M with eigenvalues summing to 0 is not stable: said below
@@ -170,15 +180,13 @@ def balance_and_solve(M: np.ndarray, pieces: np.ndarray) -> tuple[Balanced | Non
     if not np.isfinite(w).all() or w.min() <= 0:
         return None, "the mean linearisation is not stable"
     S, Si = V @ np.diag(np.sqrt(w)) @ V.T, V @ np.diag(1 / np.sqrt(w)) @ V.T
-    Mt = np.einsum("ij,kjl,lm->kim", S, M, Si)
+    balance = lambda A: np.einsum("ij,kjl,lm->kim", S, A, Si)  # noqa: E731
+    Mt, mid_t, chord_t = balance(M), balance(mids), balance(chords)
     P, status = lyapunov_sdp(Mt)
     if P is None:
         return None, status
-    margin = -max(float(np.linalg.eigvalsh(Mi.T @ P + P @ Mi).max()) for Mi in Mt)
-    eps = 0.0
-    for i in range(1, len(Mt) - 1):
-        if pieces[i - 1] == pieces[i] == pieces[i + 1]:
-            eps = max(eps, float(np.linalg.norm(Mt[i + 1] - 2 * Mt[i] + Mt[i - 1], 2)) / 8)
+    margin = -max(float(np.linalg.eigvalsh(Mi.T @ P + P @ Mi).max()) for Mi in np.concatenate([Mt, mid_t]))
+    eps = SAFETY * max((float(np.linalg.norm(a - b, 2)) for a, b in zip(mid_t, chord_t)), default=0.0)
     lam = np.linalg.eigvalsh(P)
     if lam[0] <= 0:
         return None, f"{status}, but P is not positive definite"

@@ -24,7 +24,8 @@ import math
 import numpy as np
 
 from twoarm_mj.analysis.certificates import Certificates, initial_error
-from twoarm_mj.analysis.lyapunov import TAIL, gain_constants
+from twoarm_mj.analysis.lyapunov import TAIL, ball_radius, gain_constants
+from twoarm_mj.analysis.paper_test import unit_scale
 from twoarm_mj.loop.trace import col
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.disturbance import Kind, kind_of
@@ -47,9 +48,7 @@ def forms(cert: Certificates, steps: int) -> tuple[np.ndarray, np.ndarray, int]:
     units = _units(cert)
     W_tail = np.zeros((12, 12))
     if units is not None:
-        tau, phi = units
-        d = np.array([1.0] * 3 + [phi] * 3)
-        W_tail = np.diag(np.concatenate([1 / d**2, tau**2 / d**2]))
+        W_tail = np.diag(1 / unit_scale(*units) ** 2)  # ||z~||^2, z = d z~
     return W_level, W_tail, int((1 - TAIL) * steps)
 
 
@@ -69,7 +68,8 @@ def _paper(cfg: Config, cert: Certificates, kind: Kind, verdict: str, tail_max: 
     p = cert.paper
     out = p.to_dict()
     units = _units(cert)
-    out.update(theorem=2 if kind is Kind.PERSISTENT else 1, predicted=None, ultimate_bound=None, agrees=None)
+    persistent = kind is Kind.PERSISTENT or p.persists  # a model error persists at rest as well
+    out.update(theorem=2 if persistent else 1, predicted=None, ultimate_bound=None, agrees=None)
     if units is None:
         out["predicted"] = "none: the condition fails in SI and in the best units (it is sufficient, not necessary)"
         return out
@@ -83,9 +83,8 @@ def _paper(cfg: Config, cert: Certificates, kind: Kind, verdict: str, tail_max: 
     elif out["theorem"] == 1:
         out["predicted"], out["agrees"] = f"X, Y -> 0 (Theorem 1, {where})", verdict == "converged"
     else:
-        lam5 = 0.5 * min(k.lambda_c * k.lambda_g - 2 * lam2 * k.lambda_3, k.lambda_c - 2 * lam2 * k.lambda_3)
         q0 = p.q0_max if units == (1.0, 1.0) else p.best_q0_max
-        bound = math.sqrt(k.alpha_2 / k.alpha_1) * k.lambda_3 * q0 / (math.sqrt(2) * lam5)
+        bound = math.sqrt(k.alpha_2 / k.alpha_1) * ball_radius(k, lam2, q0)
         out["predicted"] = f"ultimately ||z|| <= {bound:.4g} (Theorem 2, {where})"
         out["ultimate_bound"] = bound
         out["agrees"] = bool(verdict != "diverged" and math.sqrt(max(tail_max, 0.0)) <= bound)

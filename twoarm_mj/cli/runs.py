@@ -20,7 +20,7 @@ def run(
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
     no_recording: bool = typer.Option(False, "--no-recording", help="skip recording.rrd"),
     no_certificates: bool = typer.Option(False, "--no-certificates", help=(
-        "skip the stability certificates (0.1-1 s; summary.json then says they were not computed)")),
+        "skip the stability certificates (0.3-2 s; summary.json then says they were not computed)")),
     plot: bool = typer.Option(False, "--plot", help="also write plot.png (the paper's figure layout)"),
     force: bool = typer.Option(False, "--force", help="replace an existing run folder"),
 ) -> None:

@@ -46,6 +46,8 @@ def _lam(value: float | None, kind: str, samples: int = 0, valid: float = 1.0) -
     if value is None or not math.isfinite(value):
         return (f"unbounded  (over {samples} sampled states, {valid:.0%} of them reachable: where a law's torque "
                 "blows up, Q has no bound)")
+    if kind == "linear":
+        return f"{value:.4g}  (the region is the origin: the linearisation's ratio as z -> 0)"
     if kind == "lower bound":
         return f">= {value:.4g}  (the linearisation's ratio as z -> 0: already too large, no sampling needed)"
     return f"{value:.4g}  (sampled sup over {samples} states, {valid:.0%} of them reachable, then local maximisation)"
@@ -79,7 +81,9 @@ def print_stability(s: dict) -> None:
     out.print(t)
     t = _table("the semidefinite certificate (V = z^T P z for the linearisation along the desired motion)")
     if c["certified"]:
-        t.add_row("local stability", f"[green]proven[/]: exponential, decay rate {c['decay_rate']:.4g} 1/s")
+        forced = "; with the forcing Q(t,0,0): see the region" if c["q_max"] else ""
+        t.add_row("local stability",
+                  f"[green]proven[/] for z' = M(t) z: exponential, decay rate {c['decay_rate']:.4g} 1/s{forced}")
     else:
         t.add_row("local stability", Text(f"not proven ({c['status']})"))
     t.add_row("how", Text(f"LMIs at {c['samples']} times (margin {c['margin'] or 0:.3g}); gaps between them "

@@ -149,7 +149,8 @@ def _log_stability(rec: rr.RecordingStream, evaluation: Evaluation, indexes) -> 
     certificate's V_P(t) beside its certified level (where it has one)."""
     stab = evaluation.stability
     paper, sdp = stab.get("paper") or {}, stab.get("sdp") or {}
-    bound, level = paper.get("ultimate_bound"), sdp.get("level")
+    # Theorem 2's bound is on ||z|| in the units where the test holds: drawn beside ||z|| in SI only
+    bound, level = paper.get("ultimate_bound") if paper.get("holds") else None, sdp.get("level")
     series = [("stability/V", evaluation.V, None, ["V (Eq. 21)"], [[120, 60, 170]]),
               ("stability/z", evaluation.z_norm, bound, ["||z||", "ultimate bound (Theorem 2)"], [[30, 30, 30],
                                                                                                    [220, 30, 30]])]

@@ -68,7 +68,7 @@ class SweepSpec(_Strict):
     random: RandomSpec | None = None
     chunk: int = Field(256, gt=0, description="points per batch")
     trace_every: int = Field(0, ge=0, description="keep every n-th step of each point's force and errors (0: none)")
-    certificates: bool = Field(True, description="compute each point's stability certificates (about 0.3 s a point)")
+    certificates: bool = Field(True, description="compute each point's stability certificates (0.3-2 s a point)")
 
     @field_validator("grid")
     @classmethod
