@@ -22,7 +22,7 @@ import math
 import mujoco
 import numpy as np
 
-from twoarm_mj.analysis.plant import analysis_model, relative_acceleration, sensor_addresses
+from twoarm_mj.analysis.plant import analysis_model, coupling_of, relative_acceleration, sensor_addresses
 from twoarm_mj.laws import BUILTIN, Step, load_class, make_laws
 from twoarm_mj.laws.linalg import solve3
 from twoarm_mj.loop.params import LoopParams
@@ -142,8 +142,7 @@ class Coupling:
             d.ctrl[ix.ctrl_b], d.ctrl[ix.ctrl_a] = tau[:3], tau[3:]
             mujoco.mj_forward(m, d)
             rel = relative_acceleration(d.sensordata, self.adr)
-            Xdd = np.concatenate([d.qacc[ix.dof_b] - qdd_d[n], kpp * rel])
-            Q[n] = Xdd + self.C * Y[n] + self.G * X[n]
+            Q[n] = coupling_of(d.qacc[ix.dof_b], qdd_d[n], rel, kpp, X[n], Y[n], self.C, self.G)[1]
 
     def _torques(self, t: float, q_des, qd_des, qdd_des) -> tuple[np.ndarray, np.ndarray]:
         """The laws' torques at the data's state (clipped by the torque limits)."""

@@ -26,7 +26,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from twoarm_mj.analysis.coupling import Coupling
-from twoarm_mj.analysis.plant import analysis_model, relative_acceleration, sensor_addresses
+from twoarm_mj.analysis.plant import analysis_model, coupling_of, relative_acceleration, sensor_addresses
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.kinematics import follower_ik, grasp_pose, initial_state, leader_ik, phi_offset
 from twoarm_mj.loop.result import RunResult
@@ -175,9 +175,9 @@ def reconstruct_chunks(result: RunResult, *, size: int = CHUNK, grid_step: float
         _, _, qdd_d = cubic(motion.q_b0, motion.q_goal, cfg.task.move_time, times)
         qacc_b, rel_acc = _accelerations(model, ix, part)
         X, Y, C, G = state(part, cfg)
-        Xdd = np.hstack([qacc_b - qdd_d, kpp * rel_acc])
+        Xdd, Q = coupling_of(qacc_b, qdd_d, rel_acc, kpp, X, Y, C, G)
         Q0 = motion.q0(times, part["dist_leader"], part["dist_follower"])
-        yield ErrorSystem(times, X, Y, Xdd, Xdd + C * Y + G * X, Q0, C, G)
+        yield ErrorSystem(times, X, Y, Xdd, Q, Q0, C, G)
 
 
 def reconstruct(result: RunResult, *, grid_step: float = 0.005) -> ErrorSystem:

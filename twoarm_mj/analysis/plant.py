@@ -14,7 +14,7 @@ import numpy as np
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.scene import build_spec
 
-__all__ = ["analysis_model", "sensor_addresses", "relative_acceleration"]
+__all__ = ["analysis_model", "sensor_addresses", "relative_acceleration", "coupling_of"]
 
 SENSORS = (("acc_a", "framelinacc", "follower_ee"), ("acc_g", "framelinacc", "grasp"),
            ("alpha_a", "frameangacc", "follower_ee"), ("alpha_g", "frameangacc", "grasp"))
@@ -42,3 +42,11 @@ def relative_acceleration(sensordata: np.ndarray, adr: dict[str, int]) -> np.nda
     rel[..., :2] = s[..., adr["acc_a"]:adr["acc_a"] + 2] - s[..., adr["acc_g"]:adr["acc_g"] + 2]
     rel[..., 2] = s[..., adr["alpha_a"] + 2] - s[..., adr["alpha_g"] + 2]
     return rel
+
+
+def coupling_of(qacc_b: np.ndarray, qdd_d: np.ndarray, rel: np.ndarray, kpp: np.ndarray, X: np.ndarray,
+                Y: np.ndarray, C: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(X'', Q) of Eq. 18 from what MuJoCo gave: E'' = q_b'' - q_d'', F'' = K_pp (x_a'' - x_g''),
+    Q = X'' + C X' + G X (any leading shape)."""
+    Xdd = np.concatenate([qacc_b - qdd_d, kpp * rel], axis=-1)
+    return Xdd, Xdd + C * Y + G * X
