@@ -42,8 +42,6 @@ import warnings
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import scipy.linalg as sl
-import scipy.sparse as sp
 
 __all__ = ["SDPCertificate", "Balanced", "lyapunov_sdp", "balance_and_solve", "invariant_levels", "SAFETY"]
 
@@ -110,6 +108,7 @@ def lyapunov_sdp(M: np.ndarray) -> tuple[np.ndarray | None, str]:
     """P >= 0 with M_i^T P + P M_i <= -I for all i (M: (K, n, n)), minimising lambda_max(P);
     (P or None, the solver's status)."""
     import clarabel  # noqa: PLC0415 - only where a certificate is computed
+    import scipy.sparse as sp  # noqa: PLC0415 - Clarabel's matrices; 0.1 s of import
 
     K, n, _ = M.shape
     basis = _basis(n)
@@ -160,6 +159,17 @@ class Balanced:
     lambda_max: float
 
 
+def lyapunov_equation(A: np.ndarray) -> np.ndarray:
+    """X solving A^T X + X A = -I (Kronecker form; 144 unknowns for the 12-state error system).
+
+    Raises ``np.linalg.LinAlgError`` when two eigenvalues of A sum to zero (no unique solution).
+    """
+    n = A.shape[0]
+    eye = np.eye(n)
+    K = np.kron(eye, A.T) + np.kron(A.T, eye)  # vec(A^T X) + vec(X A), column-major vec
+    return np.linalg.solve(K, -eye.reshape(-1, order="F")).reshape(n, n, order="F")
+
+
 def balance_and_solve(M: np.ndarray, mids: np.ndarray, chords: np.ndarray) -> tuple[Balanced | None, str]:
     """Solve the SDP for the closed-loop matrices M (K, 12, 12) at the samples, in balanced
     coordinates, and check it between them.
@@ -173,7 +183,7 @@ def balance_and_solve(M: np.ndarray, mids: np.ndarray, chords: np.ndarray) -> tu
     try:
         with warnings.catch_warnings():  # a mean M with eigenvalues summing to 0 is not stable: said below
             warnings.simplefilter("ignore", RuntimeWarning)
-            P0 = sl.solve_continuous_lyapunov(M.mean(axis=0).T, -np.eye(M.shape[1]))
+            P0 = lyapunov_equation(M.mean(axis=0))
         w, V = np.linalg.eigh((P0 + P0.T) / 2)
     except (ValueError, np.linalg.LinAlgError):
         return None, "the mean linearisation is not stable"

@@ -21,12 +21,28 @@ from twoarm_mj.errors import ConfigError, UserFacingError
 __all__ = ["app", "err", "guard", "LazyProgress", "say"]
 
 app = typer.Typer(
-    add_completion=False,
+    add_completion=True,  # --install-completion / --show-completion for bash, zsh, fish and PowerShell
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help is plain text: "[default: ...]" in it is not rich markup to drop
+    context_settings={"help_option_names": ["-h", "--help"]},
     help="Two planar arms carrying one object: the leader/follower force-position testbed in MuJoCo.",
 )
 err = Console(stderr=True, highlight=False)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from twoarm_mj.io.provenance import version
+
+        typer.echo(f"twoarm-mj {version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", "-V", is_eager=True, callback=_print_version,
+                                       help="print the version and exit")) -> None:
+    """Two planar arms carrying one object: the leader/follower force-position testbed in MuJoCo."""
 
 
 def _fail_input(problems: list[str]) -> None:

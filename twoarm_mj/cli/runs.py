@@ -10,11 +10,11 @@ import typer
 from twoarm_mj.cli.app import LazyProgress, app, guard, say
 from twoarm_mj.cli.tables import out, print_constants, print_stability, print_summary
 from twoarm_mj.errors import ConfigError
-from twoarm_mj.model.loading import load_config
 
 @app.command()
 def run(
-    config: Path = typer.Argument(..., help="YAML config, e.g. configs/fig3_critical.yaml"),
+    config: Path = typer.Argument(..., help=(
+        "YAML config, e.g. configs/fig3_critical.yaml, or a built-in name: fig3_critical (see `twoarm-mj list`)")),
     out_dir: Optional[Path] = typer.Option(None, "--out", help=(
         "run folder [default: runs/<config stem>/, or runs/<config stem>-<hash of the --set overrides>/]")),
     sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
@@ -30,9 +30,12 @@ def run(
         from twoarm_mj.io.rundir import RunFolder, run_folder
         from twoarm_mj.io.safety import Interrupts
         from twoarm_mj.loop import Simulation
+        from twoarm_mj.io.bundled import resolve
+        from twoarm_mj.model.loading import load_config
 
-        cfg = load_config(config, sets or [])
-        target = out_dir if out_dir is not None else run_folder(Path("runs"), config, sets or [])
+        path = resolve(config, "configs", "CONFIG")
+        cfg = load_config(path, sets or [])
+        target = out_dir if out_dir is not None else run_folder(Path("runs"), path, sets or [])
         sim = Simulation(cfg)
         with Interrupts(say, "stopping the run and saving the steps done") as interrupts, \
                 RunFolder(target, force=force, recording=not no_recording, plot=plot, steps=sim.steps, say=say,
@@ -56,7 +59,8 @@ def run(
 def figures(
     out_dir: Path = typer.Option(Path("figures"), "--out", help="where the PNGs go"),
     runs_dir: Path = typer.Option(Path("runs"), "--runs", help="run folders to reuse or write"),
-    configs_dir: Path = typer.Option(Path("configs"), "--configs", help="folder holding the paper's fig*.yaml"),
+    configs_dir: Optional[Path] = typer.Option(None, "--configs", help=(
+        "folder holding the paper's fig*.yaml [default: configs/ when it holds them, else the built-in ones]")),
     sets: Optional[List[str]] = typer.Option(None, "--set", help=(
         "override a key of all four configs, e.g. a law of your own (repeatable)")),
     force: bool = typer.Option(False, "--force", help="replace run folders that hold other runs"),
@@ -68,8 +72,16 @@ def figures(
         from twoarm_mj.io.ownership import check_overwritable, write_marker
         from twoarm_mj.io.rundir import run_folder, run_or_reuse
         from twoarm_mj.io.safety import Interrupts, locked
+        from twoarm_mj.model.loading import load_config
 
-        paths = {key: configs_dir / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
+        from twoarm_mj.io.bundled import bundled
+
+        folder = configs_dir
+        if folder is None:
+            local = Path("configs")
+            folder = local if all((local / f"{stem}.yaml").is_file() for stem, _ in PAPER_FIGURES.values()) \
+                else bundled("configs")
+        paths = {key: folder / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
         missing = [f"--configs: '{p}' does not exist (run from the repository root or pass --configs)"
                    for p in paths.values() if not p.is_file()]
         if missing:
@@ -112,14 +124,18 @@ def analyze(
         from twoarm_mj.analysis.lyapunov import gain_constants
         from twoarm_mj.io.rundir import read_run, run_folder, run_or_reuse
         from twoarm_mj.loop.result import RunResult
+        from twoarm_mj.model.loading import load_config
+
+        from twoarm_mj.io.bundled import resolve
 
         if target.is_dir():
             stored = read_run(target)
         else:
-            cfg = load_config(target, sets or [])
+            path = resolve(target, "configs", "TARGET")
+            cfg = load_config(path, sets or [])
             # the constants of the test, from the gains alone, before any simulation
             print_constants(gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp]))
-            stored, reused = run_or_reuse(cfg, run_folder(runs_dir, target, sets or []), force=force)
+            stored, reused = run_or_reuse(cfg, run_folder(runs_dir, path, sets or []), force=force)
             out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
         stab = stored.summary.stability
         if not stab or "paper" not in stab and stab.get("applies") is not False:  # from an older version

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import time
 from pathlib import Path
 from typing import Optional
@@ -13,11 +14,20 @@ from twoarm_mj.cli.app import app, err, guard, say
 from twoarm_mj.cli.tables import out
 from twoarm_mj.errors import ConfigError
 
+
+class Engine(str, enum.Enum):
+    """Where a sweep's points run."""
+
+    local = "local"
+    dask = "dask"
+
+
 @app.command()
 def sweep(
-    sweep_file: Path = typer.Argument(..., help="sweep YAML: a base config and its axes"),
+    sweep_arg: Path = typer.Argument(..., metavar="SWEEP", help=(
+        "sweep YAML (a base config and its axes), or a built-in name: gains (see `twoarm-mj list`)")),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="sweep folder [default: sweeps/<sweep stem>/]"),
-    engine: str = typer.Option("local", "--engine", help="local (this machine) or dask"),
+    engine: Engine = typer.Option(Engine.local, "--engine", help="local (this machine's cores) or dask (a cluster)"),
     address: Optional[str] = typer.Option(None, "--address", help="Dask scheduler tcp://HOST:PORT (default: a LocalCluster)"),
     resume: bool = typer.Option(False, "--resume", help="continue an interrupted sweep in its folder"),
     force: bool = typer.Option(False, "--force", help=(
@@ -33,15 +43,16 @@ def sweep(
         from twoarm_mj.sweep.map import write_map
         from twoarm_mj.sweep.runner import Sweep
 
-        if engine not in ("local", "dask"):
-            raise ConfigError([f"--engine: got {engine!r}; allowed: local, dask"])
-        if address is not None and engine != "dask":
+        if address is not None and engine is not Engine.dask:
             raise ConfigError(["--address: only with --engine dask"])
         if resume and force:
             raise ConfigError(["--resume and --force: give one (continue the sweep, or start it afresh)"])
+        from twoarm_mj.io.bundled import resolve
+
+        sweep_file = resolve(sweep_arg, "sweeps", "SWEEP")
         target = out_dir if out_dir is not None else Path("sweeps") / sweep_file.stem
         sw = Sweep(sweep_file, target)  # every point validated before anything is written
-        if engine == "dask":
+        if engine is Engine.dask:
             from twoarm_mj.sweep.dask import DaskEngine
 
             runner = DaskEngine(address, worker_timeout=worker_timeout)
@@ -67,7 +78,7 @@ def sweep(
             if table is None:
                 left = sum(len(sw.chunks[c]) for c in sw.pending())
                 typer.echo(f"interrupted: {len(sw.points) - left} of {len(sw.points)} points kept in {target}; "
-                           f"`twoarm-mj sweep {sweep_file} --out {target} --resume` continues", err=True)
+                           f"`twoarm-mj sweep {sweep_arg} --out {target} --resume` continues", err=True)
                 raise typer.Exit(130)
             wall = time.perf_counter() - t0
             write_map(table, sw.keys, target / "map.png")

@@ -1,4 +1,4 @@
-"""`twoarm-mj view` and `keys`: open a recording; list the config keys."""
+"""`twoarm-mj view`, `keys` and `schema`: open a recording; list the config keys; the config's JSON Schema."""
 
 from __future__ import annotations
 
@@ -6,12 +6,11 @@ from pathlib import Path
 
 import typer
 
-from twoarm_mj.cli.app import app, guard
 from rich.table import Table
 from rich.text import Text
 
+from twoarm_mj.cli.app import app, guard
 from twoarm_mj.cli.tables import out
-from twoarm_mj.model.loading import config_reference
 
 @app.command()
 def view(
@@ -43,8 +42,26 @@ def view(
 
 @app.command()
 def keys() -> None:
-    """List every config key with its default and unit."""
+    """List every config key with its default (as YAML) and unit."""
+    from twoarm_mj.model.loading import config_reference
+
     table = Table("key", "default", "meaning [unit]", box=None)
     for key, default, desc in config_reference():
         table.add_row(Text(key), Text(default), Text(desc))
     out.print(table)
+
+
+@app.command()
+def schema() -> None:
+    """Print the config's JSON Schema, for editors that complete and check YAML files.
+
+    For example, with VS Code's YAML extension, ``twoarm-mj schema > twoarm-mj.schema.json`` and a
+    first line ``# yaml-language-server: $schema=twoarm-mj.schema.json`` in each config.
+    """
+    import json
+
+    from twoarm_mj.model.config import Config
+
+    document = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "twoarm-mj config",
+                **{k: v for k, v in Config.model_json_schema().items() if k != "title"}}
+    typer.echo(json.dumps(document, indent=1))

@@ -12,10 +12,8 @@ import hashlib
 import platform
 import subprocess
 import sys
-from importlib import metadata
 from pathlib import Path
 
-import mujoco
 
 __all__ = ["code_version", "provenance", "version"]
 
@@ -24,6 +22,8 @@ _PACKAGE = Path(__file__).resolve().parents[1]
 
 def version() -> str:
     """twoarm-mj's installed version (the one source of it: the package's metadata)."""
+    from importlib import metadata
+
     try:
         return metadata.version("twoarm-mj")
     except metadata.PackageNotFoundError:  # run from a checkout that was never installed
@@ -47,5 +47,7 @@ def code_version() -> dict:
 
 def provenance() -> dict:
     """code_version() plus MuJoCo's version, Python's and the platform."""
+    import mujoco
+
     return {**code_version(), "mujoco": mujoco.__version__, "python": platform.python_version(),
             "platform": f"{sys.platform}-{platform.machine()}"}

@@ -187,9 +187,11 @@ def run_folder(runs: Path, config: Path, sets: list[str] | tuple[str, ...] = ())
 
 def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force: bool = False,
                  stop_requested=None) -> tuple[StoredRun, bool]:
-    """The run folder ``out`` of ``cfg``: reused if it holds exactly this config, else simulated.
+    """The run folder ``out`` of ``cfg``: reused if it holds exactly this config's finished run
+    (with or without its recording: ``figures`` and ``analyze`` need only the trace and the
+    summary), else simulated, with a recording when ``recording``.
 
-    A folder that holds another run is replaced only with ``force``.
+    A folder that holds another run, or an interrupted one, is replaced only with ``force``.
 
     Returns:
         (the run, whether it was reused).
@@ -197,17 +199,17 @@ def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force:
     out = Path(out)
     try:
         stored = read_run(out)
-        if stored.config == cfg and stored.summary.verdict != "interrupted" and \
-                (not recording or (out / "recording.rrd").is_file()):
+        if stored.config == cfg and stored.summary.verdict != "interrupted":
             return stored, True
+        what = "an interrupted run of this config" if stored.config == cfg else "another run than this config's"
     except ConfigError:
-        pass  # missing, partial or from another version: simulate afresh
+        what = "another run than this config's"  # missing, partial or from another version
     try:
         check_target(out, force=force)
     except ConfigError as exc:
         if force or read_marker(out) is None:
             raise
-        raise ConfigError([f"'{out}' holds another run than this config's; pass --force to replace it"]) from exc
+        raise ConfigError([f"'{out}' holds {what}; pass --force to replace it"]) from exc
     sim = Simulation(cfg)
     with RunFolder(out, force=force, recording=recording, steps=sim.steps) as folder:
         folder.finish(sim.run(writer=folder.trace_writer(), stop_requested=stop_requested))

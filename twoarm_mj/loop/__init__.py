@@ -6,9 +6,16 @@
 :class:`~twoarm_mj.loop.params.LoopParams` and fill one :class:`~twoarm_mj.loop.trace.Trace`.
 """
 
-from twoarm_mj.loop.divergence import Divergence
-from twoarm_mj.loop.result import RunResult
-from twoarm_mj.loop.simulation import Simulation, backend_for, simulate
-from twoarm_mj.loop.trace import COLUMNS, Trace
+import importlib
 
-__all__ = ["Divergence", "RunResult", "Simulation", "simulate", "backend_for", "COLUMNS", "Trace"]
+_LAZY = {"Divergence": "divergence", "RunResult": "result", "Simulation": "simulation", "simulate": "simulation",
+         "backend_for": "simulation", "COLUMNS": "trace", "Trace": "trace"}
+__all__ = list(_LAZY)
+
+
+def __getattr__(name: str):  # submodules import on first use, so that importing one does not import all
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"twoarm_mj.loop.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'twoarm_mj.loop' has no attribute {name!r}")

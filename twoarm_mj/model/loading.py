@@ -181,6 +181,19 @@ def _tag(model: type[BaseModel]) -> str | None:
 _TAGS = frozenset(t for m in _models_in(DisturbanceConfig.model_fields["leader"].annotation) if (t := _tag(m)))
 
 
+def yaml_value(value: Any) -> str:
+    """``value`` as it is written in a config file: ``null``, ``true``, ``.inf``, ``[900, 900, 900]``."""
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
+    if isinstance(value, float):
+        return f"{value:g}" if math.isfinite(value) else {math.inf: ".inf", -math.inf: "-.inf"}.get(value, ".nan")
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(yaml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {yaml_value(v)}" for k, v in value.items()) + "}"
+    return str(value)
+
+
 def config_reference() -> list[tuple[str, str, str]]:
     """(dotted key, default, description) for every leaf key, in declaration order."""
     rows: list[tuple[str, str, str]] = []
@@ -195,13 +208,10 @@ def config_reference() -> list[tuple[str, str, str]]:
             elif items and all(isinstance(a, type) and issubclass(a, BaseModel) for a in items):
                 rows.append((key, f"{len(items)} items", field.description or ""))
                 for sub, sub_field in items[0].model_fields.items():
-                    per_item = ", ".join(f"{v[sub]:g}" for v in values[name])
+                    per_item = ", ".join(yaml_value(v[sub]) for v in values[name])
                     rows.append((f"{key}.<i>.{sub}", per_item, sub_field.description or ""))
             else:
-                value = values[name]
-                if isinstance(value, float) and math.isfinite(value):
-                    value = f"{value:g}"
-                rows.append((key, str(value), field.description or ""))
+                rows.append((key, yaml_value(values[name]), field.description or ""))
 
     walk(Config, "", defaults)
     return rows

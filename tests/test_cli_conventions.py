@@ -1,0 +1,123 @@
+"""The CLI's conventions: --version, -h, completion, fixed choices, YAML defaults, the JSON Schema,
+built-in names, and imports paid only where they are used."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from importlib import metadata
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from conftest import ROOT
+from twoarm_mj import cli
+from twoarm_mj.model.config import Config
+from twoarm_mj.model.loading import config_reference, load_config
+
+runner = CliRunner()
+
+
+def invoke(*args, **kw):
+    return runner.invoke(cli.app, [str(a) for a in args], **kw)
+
+
+def test_version_comes_from_the_package_metadata():
+    import twoarm_mj
+
+    assert twoarm_mj.__version__ == metadata.version("twoarm-mj")
+    result = invoke("--version")
+    assert result.exit_code == 0 and result.stdout.strip() == f"twoarm-mj {metadata.version('twoarm-mj')}"
+
+
+def test_short_help_defaults_survive_and_completion_is_offered():
+    top = invoke("-h")
+    assert top.exit_code == 0 and "--install-completion" in top.stdout
+    run = invoke("run", "-h")
+    assert run.exit_code == 0
+    assert "[default: runs/<config stem>/" in run.stdout  # not eaten as rich markup
+
+
+def test_engine_is_a_fixed_choice(tmp_path):
+    result = invoke("sweep", ROOT / "sweeps" / "mass_error.yaml", "--engine", "slurm", "--out", tmp_path / "s")
+    assert result.exit_code == 2 and "local" in result.output and "dask" in result.output
+    assert not (tmp_path / "s").exists()
+
+
+def _defaults(cfg: dict, key: str):
+    value = cfg
+    for part in key.split("."):
+        value = value[part]
+    return value
+
+
+def test_keys_prints_defaults_as_yaml_that_reads_back_as_the_default():
+    dumped = Config().model_dump(mode="json")
+    checked = 0
+    for key, default, _ in config_reference():
+        if "<i>" in key or default.endswith(" items"):
+            continue
+        expected = _defaults(dumped, key)
+        got = yaml.safe_load(default)
+        if isinstance(expected, str):
+            got = str(got)
+        assert got == expected or (isinstance(expected, list) and np.allclose(got, expected)), (key, default)
+        checked += 1
+    assert checked > 30
+    assert "None" not in invoke("keys").stdout
+
+
+def test_schema_is_the_configs_json_schema_and_names_every_section():
+    result = invoke("schema")
+    assert result.exit_code == 0
+    schema = json.loads(result.stdout)
+    assert set(schema["properties"]) == set(Config.model_fields)
+    assert schema["additionalProperties"] is False  # a misspelt section is flagged by an editor too
+    sim = schema["$defs"]["SimConfig"]["properties"]
+    assert set(sim) == set(type(Config().sim).model_fields)
+
+
+def test_a_built_in_name_runs_the_shipped_config_and_a_local_file_wins(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = invoke("run", "fig5_small_gains", "--no-recording", "--no-certificates", "--set", "sim.duration=0.2")
+    assert result.exit_code == 0, result.output
+    (stored,) = (tmp_path / "runs").iterdir()
+    assert stored.name.startswith("fig5_small_gains-")  # the overrides' own folder
+    assert load_config(stored / "config.yaml").follower.kp == \
+        load_config(ROOT / "configs" / "fig5_small_gains.yaml").follower.kp
+    (tmp_path / "fig5_small_gains.yaml").write_text("sim: {duration: 0.1}\n")  # the user's own file, same name
+    own = invoke("run", "fig5_small_gains.yaml", "--no-recording", "--no-certificates", "--out", tmp_path / "own")
+    assert own.exit_code == 0, own.output
+    assert load_config(tmp_path / "own" / "config.yaml").sim.duration == 0.1
+    missing = invoke("run", "fig9", "--no-recording")
+    assert missing.exit_code == 2 and "fig3_critical" in missing.output and "'fig9'" in missing.output
+
+
+def test_init_refuses_a_folder_that_holds_any_file_it_would_write(tmp_path):
+    (tmp_path / "lab" / "configs").mkdir(parents=True)
+    mine = tmp_path / "lab" / "configs" / "fig3_critical.yaml"
+    mine.write_text("# my edits\n")
+    result = invoke("init", tmp_path / "lab")
+    assert result.exit_code == 2 and "never overwrites" in result.output
+    assert mine.read_text() == "# my edits\n"
+    assert sorted(p.name for p in (tmp_path / "lab").rglob("*")) == ["configs", "fig3_critical.yaml"]
+
+
+HEAVY = ("mujoco", "pyarrow", "rerun", "matplotlib", "scipy", "pydantic")
+
+
+@pytest.mark.parametrize("argv, allowed", [
+    (["--help"], ()),
+    (["--version"], ()),
+    (["keys"], ("pydantic",)),
+])
+def test_light_commands_do_not_import_the_heavy_libraries(argv, allowed):
+    code = ("import sys; from twoarm_mj.cli import app\n"
+            "try:\n    app(" + repr(argv) + ", prog_name='twoarm-mj')\nexcept SystemExit:\n    pass\n"
+            "print(' '.join(m for m in " + repr(HEAVY) + " if m in sys.modules), file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    imported = set(done.stderr.split()) - set(allowed)
+    assert not imported, f"{argv} imported {sorted(imported)}"

@@ -1,0 +1,87 @@
+"""The configs, sweeps and examples that ship with twoarm-mj, by name, and ``init``'s copy of them.
+
+A wheel carries the repository's ``configs/``, ``sweeps/`` and ``examples/`` inside the package
+(``twoarm_mj/bundled/``, see ``pyproject.toml``); a checkout finds them at its top. So after a
+plain ``pip install``, in an empty folder, ``twoarm-mj run fig3_critical`` runs the paper's
+Fig. 3 and ``twoarm-mj sweep gains`` the gain sweep. A path that exists always wins over a
+built-in name: a user's own ``fig3_critical.yaml`` beside them is theirs.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+from twoarm_mj.errors import ConfigError
+
+__all__ = ["FOLDERS", "bundled", "names", "resolve", "init_folder"]
+
+FOLDERS = ("configs", "sweeps", "examples")
+SHIPPED = (".yaml", ".py", ".ipynb")  # the kinds of file they hold
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def bundled(folder: str) -> Path:
+    """The shipped ``configs/``, ``sweeps/`` or ``examples/`` folder (in the wheel, else the checkout)."""
+    for root in (_PACKAGE / "bundled", _PACKAGE.parent):
+        if (root / folder).is_dir():
+            return root / folder
+    raise FileNotFoundError(f"twoarm-mj's {folder}/ is neither in the package nor beside it")
+
+
+def names(folder: str) -> list[str]:
+    """The built-in names of one folder: its YAML files' stems."""
+    try:
+        return sorted(p.stem for p in bundled(folder).glob("*.yaml"))
+    except FileNotFoundError:
+        return []
+
+
+def resolve(arg: Path, folder: str, what: str) -> Path:
+    """``arg`` itself when it exists or is a path with a folder in it (its loading then reports
+    what is wrong with it), else the built-in ``folder/<arg>.yaml`` when ``arg`` is a bare name
+    (``fig3_critical`` or ``fig3_critical.yaml``); ConfigError naming ``what`` and the built-in
+    names when it is neither."""
+    if arg.exists() or arg.is_symlink() or arg.parent != Path("."):
+        return arg
+    stem = arg.name[:-5] if arg.name.endswith(".yaml") else arg.name
+    if stem in names(folder):
+        return bundled(folder) / f"{stem}.yaml"
+    raise ConfigError([f"{what}: '{arg}' does not exist and is not a built-in name; built-in: "
+                       f"{', '.join(names(folder)) or 'none'}"])
+
+
+def init_folder(target: Path, say=print) -> list[Path]:
+    """Copy the shipped configs, sweeps and examples into ``target`` (made if missing), for editing.
+
+    Refuses (ConfigError, before copying anything) when any of the files it would write exists:
+    ``init`` never overwrites. Returns the files written.
+    """
+    plan = []
+    for folder in FOLDERS:
+        source = bundled(folder)
+        for path in sorted(source.iterdir()):  # its files, not what runs left in it (sweeps/<name>/)
+            if path.is_file() and path.suffix in SHIPPED:
+                plan.append((path, target / folder / path.name))
+    taken = [str(dst) for _, dst in plan if dst.exists() or dst.is_symlink()]
+    if taken:
+        raise ConfigError([f"init: {len(taken)} of the files it would write exist already, e.g. '{taken[0]}'; "
+                           f"init never overwrites: choose an empty or new folder"])
+    if target.exists() and not target.is_dir():
+        raise ConfigError([f"init: '{target}' exists and is not a folder"])
+    if not os.access(target if target.exists() else _existing_parent(target), os.W_OK):
+        raise ConfigError([f"init: '{target}' is not writable"])
+    for src, dst in plan:
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        with open(src, "rb") as fin, open(dst, "xb") as fout:  # "x": a file that appeared meanwhile is kept
+            shutil.copyfileobj(fin, fout)
+    say(f"copied {len(plan)} files into {target}/ ({', '.join(f + '/' for f in FOLDERS)})")
+    return [dst for _, dst in plan]
+
+
+def _existing_parent(path: Path) -> Path:
+    path = path.absolute()
+    while not path.exists():
+        path = path.parent
+    return path
