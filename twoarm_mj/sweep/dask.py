@@ -65,7 +65,7 @@ class DaskEngine:
         futures = {self.client.submit(run_chunk, chunk, self.nthread, trace_every, os.getcwd(), certificates,
                                       pure=False): slot
                    for slot, chunk in enumerate(payload)}
-        seen, alone_since = self._workers(), None
+        self._seen, self._alone_since = self._workers(), None
         try:
             while futures:
                 try:
@@ -73,25 +73,37 @@ class DaskEngine:
                 except TimeoutError:  # nothing finished in this poll
                     done = set()
                 for future in done:
-                    slot = futures.pop(future)
-                    try:
-                        result = future.result()
-                    except Exception as exc:  # noqa: BLE001 - Dask's KilledWorker and the like
-                        if type(exc).__name__ != "KilledWorker":
-                            raise
-                        raise UserFacingError(f"--engine dask: the workers running chunk {slot} kept dying "
-                                              f"({exc}); the finished chunks are kept, `--resume` continues") from None
-                    yield slot, result
-                now = self._workers()
-                seen |= now
-                if now:
-                    alone_since = None
-                elif alone_since is None:
-                    alone_since = time.monotonic()
-                elif time.monotonic() - alone_since > self.worker_timeout:
-                    raise UserFacingError(
-                        f"--engine dask: no worker left for {self.worker_timeout:g} s (lost: {', '.join(sorted(seen))}); "
-                        f"{len(futures)} chunks did not run; the finished chunks are kept, `--resume` continues")
+                    result = self._result(future, futures[future], len(futures))
+                    yield futures.pop(future), result
+                self._check_workers(len(futures))
         finally:
             for future in futures:
                 future.cancel()
+
+    def _result(self, future, slot: int, left: int):
+        """A finished chunk's result. It lives on the worker that ran it: if that worker dies
+        before the result is fetched, the scheduler reruns the chunk, which needs a worker, so the
+        wait is in polls, each followed by the check for workers."""
+        while True:
+            try:
+                return future.result(timeout=self.poll)
+            except TimeoutError:
+                self._check_workers(left)
+            except Exception as exc:  # noqa: BLE001 - Dask's KilledWorker and the like
+                if type(exc).__name__ != "KilledWorker":
+                    raise
+                raise UserFacingError(f"--engine dask: the workers running chunk {slot} kept dying "
+                                      f"({exc}); the finished chunks are kept, `--resume` continues") from None
+
+    def _check_workers(self, left: int) -> None:
+        """Raise when no worker has been left for ``worker_timeout`` seconds."""
+        now = self._workers()
+        self._seen |= now
+        if now:
+            self._alone_since = None
+        elif self._alone_since is None:
+            self._alone_since = time.monotonic()
+        elif time.monotonic() - self._alone_since > self.worker_timeout:
+            raise UserFacingError(
+                f"--engine dask: no worker left for {self.worker_timeout:g} s (lost: {', '.join(sorted(self._seen))}); "
+                f"{left} chunks did not run; the finished chunks are kept, `--resume` continues")
