@@ -1,16 +1,22 @@
-"""The PNG figures: written, of the expected size, not blank, divergence marked (`view`: test_viewer.py)."""
+"""The PNG figures: written, of the expected size, not blank, divergence marked, the tracking
+error in mm, the sensor's reading beside the true force, labels apart (`view`: test_viewer.py)."""
 
 from __future__ import annotations
 
 import matplotlib.image as mpimg
 import numpy as np
+import pyarrow as pa
 from matplotlib.colors import to_rgb
 from typer.testing import CliRunner
 
 from conftest import run_config
 from twoarm_mj import cli
-from twoarm_mj.io.figures import COMPARE_SIZE, DIVERGED_COLOUR, DPI, PAPER_FIGURES, SIZE, run_figure, save
-from twoarm_mj.analysis.metrics import summarize
+from twoarm_mj.analysis.metrics import POSITION_BAND, summarize
+from twoarm_mj.io import figures
+from twoarm_mj.io.figures import (COMPARE_SIZE, DIVERGED_COLOUR, DPI, ERROR_LABEL, FORCE_LABEL, PAPER_FIGURES, SIZE,
+                                  compare_figure, run_figure, save)
+from twoarm_mj.sweep.map import map_figure
+from twoarm_mj.sweep.spec import axis_column
 
 runner = CliRunner()
 
@@ -53,7 +59,7 @@ def test_a_diverged_run_figure_names_the_time_it_diverged(tmp_path):
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
     assert f"diverged at {summary.diverged_at:.3g} s" in texts
     save(fig, tmp_path / "f.png")
-    assert _png(tmp_path / "f.png").shape[:2] == (600, 800)
+    assert _png(tmp_path / "f.png").shape[:2] == (SIZE[1] * DPI, SIZE[0] * DPI)
 
 
 def test_run_plot_writes_plot_png_into_the_run_folder(tmp_path, root):
@@ -61,10 +67,127 @@ def test_run_plot_writes_plot_png_into_the_run_folder(tmp_path, root):
                                   "--set", "sim.duration=0.5", "--plot", "--no-recording"])
     assert res.exit_code == 0, res.output
     img = _png(tmp_path / "r" / "plot.png")
-    assert img.shape[:2] == (600, 800) and img.std() > 0.05
+    assert img.shape[:2] == (SIZE[1] * DPI, SIZE[0] * DPI) and img.std() > 0.05
 
 
 def test_figures_without_the_configs_folder_is_bad_input(tmp_path):
     res = runner.invoke(cli.app, ["figures", "--configs", str(tmp_path / "nowhere"), "--out", str(tmp_path / "f")])
     assert res.exit_code == 2 and "fig2_overdamped.yaml' does not exist" in res.stderr
     assert not (tmp_path / "f").exists()
+
+
+def _axis(fig, ylabel: str):
+    (ax,) = [ax for ax in fig.axes if ax.get_ylabel() == ylabel]
+    return ax
+
+
+def _lines(ax) -> dict:
+    return {line.get_label(): line.get_ydata() for line in ax.get_lines() if not line.get_label().startswith("_")}
+
+
+def test_the_run_figure_shows_the_position_error_in_mm():
+    result = run_config("fig3_critical")
+    tr, summary = result.trace, summarize(result)
+    fig = run_figure(tr, summary, result.config, "fig3")
+    ax = _axis(fig, ERROR_LABEL)
+    assert "[mm]" in ax.get_ylabel()
+    lines = _lines(ax)
+    e_x, e_y = tr["leader_x"] - tr["leader_x_des"], tr["leader_y"] - tr["leader_y_des"]
+    np.testing.assert_allclose(lines["e_x"], e_x * 1000.0, rtol=1e-12)
+    np.testing.assert_allclose(lines["e_y"], e_y * 1000.0, rtol=1e-12)
+    np.testing.assert_allclose(lines["|e|"], np.hypot(e_x, e_y) * 1000.0, rtol=1e-12)
+    # the summary's tracking error (computed by metrics.py, not the figure) is the panel's peak, in mm
+    assert np.isclose(lines["|e|"].max(), summary.max_tracking_error * 1000.0, rtol=1e-9)
+    assert 5.0 < lines["|e|"].max() < 50.0, "Fig. 3's object leaves its path by millimetres"
+    assert list(lines[f"{POSITION_BAND * 1e3:g} mm band"]) == [1.0, 1.0]
+    # readable: the panel's y range is set by the millimetres, not by metres
+    lo, hi = ax.get_ylim()
+    assert hi - lo < 3 * lines["|e|"].max()
+
+
+def test_the_force_panel_draws_the_sensor_reading_beside_the_true_force_only_with_sensing():
+    noisy = run_config("noisy_sensor")
+    fig = run_figure(noisy.trace, summarize(noisy), noisy.config, "noisy")
+    lines = _lines(_axis(fig, FORCE_LABEL))
+    assert sorted(k for k in lines if k.startswith("F_x")) == ["F_x", "F_x read"]
+    assert sorted(k for k in lines if k.startswith("F_y")) == ["F_y", "F_y read"]
+    np.testing.assert_array_equal(lines["F_x"], noisy.trace["force_x"])
+    np.testing.assert_array_equal(lines["F_x read"], noisy.trace["force_meas_x"])
+    np.testing.assert_array_equal(lines["F_y read"], noisy.trace["force_meas_y"])
+    # the bias shows: late in the run the true force sits near -bias while the reading is near 0
+    late = noisy.trace["time"] > 2.0
+    bias = noisy.config.sensing.force_bias
+    assert abs(lines["F_x"][late].mean() + bias[0]) < 0.3 and abs(lines["F_x read"][late].mean()) < 0.3
+    (inset,) = _axis(fig, FORCE_LABEL).child_axes  # the zoom on where the two part
+    assert inset.get_ylim()[1] - inset.get_ylim()[0] < 5.0
+    assert "force sensor" in fig.get_suptitle() and "bias (0.8, -0.6, 0)" in fig.get_suptitle()
+
+    ideal = run_config("fig3_critical")
+    fig = run_figure(ideal.trace, summarize(ideal), ideal.config, "fig3")
+    ax = _axis(fig, FORCE_LABEL)
+    lines = _lines(ax)
+    assert [k for k in lines if k.startswith("F_x")] == ["F_x"] and [k for k in lines if k.startswith("F_y")] == ["F_y"]
+    assert not ax.child_axes and "force sensor" not in fig.get_suptitle()
+
+
+def test_run_plot_is_titled_by_the_config(tmp_path, root, monkeypatch):
+    drawn = []
+    real_save = figures.save
+    monkeypatch.setattr(figures, "save", lambda fig, path: (drawn.append(fig), real_save(fig, path)))
+    monkeypatch.chdir(tmp_path)  # the default run folder: runs/<config stem>-<hash of the --set>/
+    res = runner.invoke(cli.app, ["run", str(root / "configs/fig4_underdamped.yaml"), "--set", "sim.duration=0.5",
+                                  "--plot", "--no-recording", "--no-certificates"])
+    assert res.exit_code == 0, res.output
+    (fig,) = drawn
+    title = fig.get_suptitle()
+    assert title.splitlines()[0].startswith("fig4_underdamped") and "K_d 12" in title
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert (folder / "plot.png").is_file()
+    res = runner.invoke(cli.app, ["run", str(root / "configs/fig4_underdamped.yaml"), "--set", "sim.duration=0.5",
+                                  "--plot", "--no-recording", "--no-certificates", "--out", str(tmp_path / "mine")])
+    assert res.exit_code == 0, res.output
+    assert drawn[1].get_suptitle().splitlines()[0] == "fig4_underdamped sim.duration=0.5"  # not "mine"
+
+
+def _overlaps(boxes) -> list:
+    return [(a, b) for i, (a, ba) in enumerate(boxes) for b, bb in boxes[i + 1:]
+            if ba.overlaps(bb) and a.split("|")[0] != b.split("|")[0]]
+
+
+def test_compare_labels_each_axis_once_and_nothing_overlaps(tmp_path):
+    runs = []
+    for stem, title in PAPER_FIGURES.values():
+        result = run_config(stem)
+        runs.append((title, result.trace, summarize(result)))
+    fig = compare_figure(runs)
+    save(fig, tmp_path / "compare.png")  # lays the figure out
+    labels = [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel()]
+    # forces, x, error on the first column's left; y (the motion panel's right axis) on the last column
+    assert sorted(labels) == sorted([FORCE_LABEL, "object centre x [m]", ERROR_LABEL, "object centre y [m]"])
+    (y_axis,) = [ax for ax in fig.axes if ax.get_ylabel() == "object centre y [m]"]
+    assert y_axis.get_position().x0 > 0.7, "the right-axis label sits at the right of the last column"
+    renderer = fig.canvas.get_renderer()
+    boxes = []
+    for k, ax in enumerate(fig.axes):
+        lo, hi = ax.get_ylim()
+        ticks = [t for loc, t in zip(ax.get_yticks(), ax.get_yticklabels()) if lo <= loc <= hi]  # those drawn
+        texts = [ax.yaxis.label, ax.title, *ticks]
+        boxes += [(f"{k}|{t.get_text()}", t.get_window_extent(renderer)) for t in texts if t.get_text()]
+    assert not _overlaps(boxes)
+
+
+def test_map_axes_carry_units_and_the_title_counts_the_points():
+    n = 12
+    keys = ["controller_model.object.mass", "follower.kp"]
+    table = pa.table({"verdict": ["converged"] * 8 + ["bounded"] * 3 + ["diverged"],
+                      "settling_time_force": [0.3] * 8 + [None] * 4,
+                      axis_column(keys[0]): np.repeat([0.3, 0.5, 0.7], 4).tolist(),
+                      axis_column(keys[1]): np.tile([400.0, 900.0, 1600.0, 2500.0], 3).tolist()})
+    fig = map_figure(table, keys)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "controller_model.object.mass [kg]"
+    assert ax.get_ylabel() == "follower.kp [1/s^2]"
+    assert f"{n} points" in ax.get_title() and "8 converged, 3 bounded, 1 diverged" in ax.get_title()
+    # the legend's markers are of one size, not the map's cells (which overlapped in the legend)
+    sizes = {float(h.get_sizes()[0]) for h in ax.get_legend().legend_handles}
+    assert len(sizes) == 1 and sizes.pop() <= 60.0

@@ -1,8 +1,12 @@
 """Static figures in the paper's layout (Section 4, Figs. 2-5), drawn with matplotlib.
 
-Each figure has two panels, as in the paper: upper, the interaction forces F_x and F_y;
-lower, the leader's motion in task space (the object centre's x and y) against the desired
-motion. A diverged run is marked with a red vertical line and the time at which it diverged.
+Each figure has the paper's two panels, upper the interaction forces F_x and F_y, middle the
+leader's motion in task space (the object centre's x and y) against the desired motion, and a
+third below them: the object centre's position error in millimetres (e_x, e_y and |e| beside
+the 1 mm settling band), which the metre scale of the motion panel hides. When a force sensor
+adds bias, noise or a filter (``sensing``), the force panel draws the reading the controllers
+got (``force_meas_*``) beside the true force, and an inset zooms on the settled part of the run,
+where the two differ by about the bias. A diverged run is marked with a red vertical line and the time at which it diverged.
 Figures are drawn on matplotlib's ``Figure`` directly (Agg canvas, no pyplot state), so they
 work headless.
 """
@@ -11,13 +15,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import PlaceHolderLayoutEngine
+from matplotlib.ticker import MaxNLocator
 
-from twoarm_mj.model.config import Config
-from twoarm_mj.analysis.metrics import Summary
+from twoarm_mj.analysis.metrics import POSITION_BAND, Summary
 from twoarm_mj.loop.trace import Trace
+from twoarm_mj.model.config import Config
 
-__all__ = ["PAPER_FIGURES", "run_figure", "compare_figure", "save", "DIVERGED_COLOUR", "SIZE", "COMPARE_SIZE", "DPI"]
+__all__ = ["PAPER_FIGURES", "run_figure", "compare_figure", "save", "DIVERGED_COLOUR", "SIZE", "COMPARE_SIZE", "DPI",
+           "FORCE_LABEL", "ERROR_LABEL"]
 
 PAPER_FIGURES = {
     "fig2": ("fig2_overdamped", "Fig. 2: overdamped gains"),
@@ -26,9 +35,14 @@ PAPER_FIGURES = {
     "fig5": ("fig5_small_gains", "Fig. 5: inappropriately small gains"),
 }
 DPI = 100
-SIZE = (8.0, 6.0)  # inches: 800 x 600 px
-COMPARE_SIZE = (16.0, 6.5)  # 1600 x 650 px
+SIZE = (8.0, 8.0)  # inches: 800 x 800 px
+COMPARE_SIZE = (16.0, 8.5)  # 1600 x 850 px
 DIVERGED_COLOUR = "#e00000"
+FORCE_LABEL = "interaction force [N]"
+ERROR_LABEL = "position error [mm]"
+_X, _Y, _FY = "#1f77b4", "#ff7f0e", "#2ca02c"  # x (and F_x), y, F_y
+_READ = {"x": "#8fc1e8", "y": "#9bd98f"}  # the controllers' reading of F_x, F_y: lighter shades
+_RATIOS = [1.15, 1.0, 0.85]  # forces, motion, error
 
 
 def _gains(cfg: Config) -> str:
@@ -39,37 +53,104 @@ def _gains(cfg: Config) -> str:
             f"K_p {fmt(cfg.follower.kp)}, K_d {fmt(cfg.follower.kd)}")
 
 
-def _draw(ax_f, ax_m, trace: Trace, summary: Summary) -> list:
-    """Forces on ``ax_f``; x (left axis) and y (right axis) of the object centre on ``ax_m``.
+def _sensor(cfg: Config) -> str:
+    """The force sensor's bias, noise and filter, or "" for an ideal sensor."""
+    s, parts = cfg.sensing, []
 
-    Returns the line handles, for a legend.
+    def vec(v) -> str:
+        return "(" + ", ".join(f"{x:g}" for x in v) + ")"
+
+    if any(s.force_bias):
+        parts.append(f"bias {vec(s.force_bias)}")
+    if any(s.force_noise):
+        parts.append(f"noise std {vec(s.force_noise)}")
+    if s.filter_tau > 0:
+        parts.append(f"filter {s.filter_tau * 1e3:g} ms")
+    return "force sensor: " + ", ".join(parts) + " [N, N, N m]" if parts else ""
+
+
+def _columns(trace: Trace) -> dict:
+    """The columns a figure draws, each read once: time, F and the reading of it (None where it
+    is F), the object centre's pose and desired pose."""
+    force, meas = trace["force"][:, :2], trace["force_meas"][:, :2]
+    return {"t": trace["time"], "force": force, "meas": None if np.array_equal(meas, force) else meas,
+            "pose": trace["leader_pose"][:, :2], "des": trace["leader_pose_des"][:, :2]}
+
+
+def _draw(ax_f, ax_m, ax_e, c: dict, summary: Summary) -> tuple[list, object]:
+    """Forces on ``ax_f`` (and the controllers' reading, where it differs); x (left axis) and y
+    (right axis) of the object centre on ``ax_m``; its position error in mm on ``ax_e``.
+
+    Returns the line handles, for a legend (forces, motion, error, in that order), and the
+    motion panel's right axis.
     """
-    t = trace["time"]
-    forces = [ax_f.plot(t, trace["force_x"], color="#1f77b4", label="F_x")[0],
-              ax_f.plot(t, trace["force_y"], color="#2ca02c", label="F_y")[0]]
+    t, force, meas, pose, des = c["t"], c["force"], c["meas"], c["pose"], c["des"]
+    forces = []
+    if meas is not None:  # below the true force, thinner: the reading is noisy
+        forces += [ax_f.plot(t, meas[:, 0], color=_READ["x"], lw=0.9, label="F_x read")[0],
+                   ax_f.plot(t, meas[:, 1], color=_READ["y"], lw=0.9, label="F_y read")[0]]
+    forces = [ax_f.plot(t, force[:, 0], color=_X, label="F_x")[0],
+              ax_f.plot(t, force[:, 1], color=_FY, label="F_y")[0]] + forces
     ax_f.axhline(0.0, color="0.6", lw=0.8)
-    ax_f.set_ylabel("interaction force [N]")
+    ax_f.set_ylabel(FORCE_LABEL)
     ax_y = ax_m.twinx()  # y moves by millimetres while x moves by half a metre
-    lines = [ax_m.plot(t, trace["leader_x"], color="#1f77b4", label="x")[0],
-             ax_m.plot(t, trace["leader_x_des"], color="#1f77b4", ls="--", lw=1.2, label="x desired")[0],
-             ax_y.plot(t, trace["leader_y"], color="#ff7f0e", label="y (right axis)")[0],
-             ax_y.plot(t, trace["leader_y_des"], color="#ff7f0e", ls="--", lw=1.2, label="y desired")[0]]
-    ax_m.set_ylabel("object centre x [m]", color="#1f77b4")
-    ax_y.set_ylabel("object centre y [m]", color="#ff7f0e")
-    ax_m.set_xlabel("time [s]")
+    lines = [ax_m.plot(t, pose[:, 0], color=_X, label="x")[0],
+             ax_m.plot(t, des[:, 0], color=_X, ls="--", lw=1.2, label="x desired")[0],
+             ax_y.plot(t, pose[:, 1], color=_Y, label="y (right axis)")[0],
+             ax_y.plot(t, des[:, 1], color=_Y, ls="--", lw=1.2, label="y desired")[0]]
+    ax_m.set_ylabel("object centre x [m]", color=_X)
+    ax_y.set_ylabel("object centre y [m]", color=_Y)
+    ax_m.tick_params(axis="y", labelcolor=_X)
+    ax_y.tick_params(axis="y", labelcolor=_Y)
+    e = (pose - des) * 1e3
+    errors = [ax_e.plot(t, e[:, 0], color=_X, lw=1.6, label="e_x")[0],
+              ax_e.plot(t, e[:, 1], color=_Y, lw=1.6, label="e_y")[0],
+              ax_e.plot(t, np.hypot(e[:, 0], e[:, 1]), color="0.1", lw=1.0, ls=(0, (4, 2)), label="|e|")[0],
+              ax_e.axhline(POSITION_BAND * 1e3, color="0.4", ls=":", lw=1.2,
+                           label=f"{POSITION_BAND * 1e3:g} mm band")]
+    ax_e.axhline(0.0, color="0.6", lw=0.8)
+    ax_e.set_ylabel(ERROR_LABEL)
+    ax_e.set_xlabel("time [s]")
     end = max(float(t[-1]), 1e-9)
     if summary.diverged_at is not None:
         end = summary.diverged_at * 1.15
-        for ax in (ax_f, ax_m):
+        for ax in (ax_f, ax_m, ax_e):
             ax.axvline(summary.diverged_at, color=DIVERGED_COLOUR, lw=2.0)
             ax.axvspan(summary.diverged_at, end, color=DIVERGED_COLOUR, alpha=0.08, lw=0)
         ax_f.annotate(f"diverged at {summary.diverged_at:.3g} s", xy=(summary.diverged_at, 0.5),
                       xycoords=("data", "axes fraction"), xytext=(-6, 0), textcoords="offset points",
                       ha="right", va="center", color=DIVERGED_COLOUR, fontweight="bold")
-    for ax in (ax_f, ax_m):
+    for ax in (ax_f, ax_m, ax_y, ax_e):  # readable in a short panel, and fewer ticks to lay out
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+    for ax in (ax_f, ax_m, ax_e):
         ax.grid(True, alpha=0.3)
         ax.set_xlim(0.0, end)
-    return forces + lines
+    return forces + lines + errors, ax_y
+
+
+def _zoom(ax_f, lines: list, c: dict, summary: Summary) -> None:
+    """Where the reading and the true force (``lines``) differ by about the bias: the last 60 %
+    of the run, zoomed, in the force panel's upper right, if the forces leave that corner empty."""
+    if summary.diverged_at is not None or c["meas"] is None:
+        return
+    t = c["t"]
+    t0 = 0.4 * float(t[-1])
+    late = t >= t0
+    values = np.concatenate([c["force"][late], c["meas"][late]], axis=1)
+    lo, hi = ax_f.get_ylim()
+    if not np.isfinite(values).all() or values.max() > lo + 0.33 * (hi - lo):
+        return  # the forces have not settled: an inset would cover them
+    inset = ax_f.inset_axes([0.44, 0.36, 0.545, 0.54])
+    inset.set_in_layout(False)  # inside its panel: the layout need not measure it
+    for line in lines:
+        inset.plot(t[late], line.get_ydata()[late], color=line.get_color(), lw=line.get_linewidth())
+    inset.axhline(0.0, color="0.6", lw=0.8)
+    vmin, vmax = min(values.min(), 0.0), max(values.max(), 0.0)
+    pad = 0.12 * max(vmax - vmin, 1e-6)
+    inset.set(xlim=(t0, float(t[-1])), ylim=(vmin - pad, vmax + pad))
+    inset.set_title(f"zoom, t > {t0:.3g} s: the controllers regulate the reading", fontsize="x-small", pad=2)
+    inset.tick_params(labelsize="x-small")
+    inset.grid(True, alpha=0.3)
 
 
 def _verdict_line(summary: Summary) -> str:
@@ -79,38 +160,71 @@ def _verdict_line(summary: Summary) -> str:
     return f"{summary.verdict}; force settles in {settle:.3g} s" if settle is not None else summary.verdict
 
 
+def _legend_above(ax, handles, title: str) -> None:
+    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(handles), fontsize="small",
+              frameon=False, title=title, title_fontsize="small", borderaxespad=0.2, handlelength=1.6)
+
+
 def run_figure(trace: Trace, summary: Summary, cfg: Config, title: str) -> Figure:
-    """One run in the paper's layout: forces above, task-space motion below."""
+    """One run in the paper's layout: forces above, task-space motion below, position error last.
+
+    ``title`` (the run folder's name, or the paper figure's) heads the figure, above the gains.
+    """
     fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
-    ax_f, ax_m = fig.subplots(2, 1, sharex=True)
-    handles = _draw(ax_f, ax_m, trace, summary)
-    ax_f.legend(handles=handles[:2], loc="upper right")
-    ax_m.legend(handles=handles[2:], loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=4, fontsize="small",
-                frameon=False, title="leader motion in task space", title_fontsize="small")
-    ax_f.set_title(f"Interaction forces ({_verdict_line(summary)})", fontsize="medium")
-    fig.suptitle(f"{title}\n{_gains(cfg)}", fontsize="medium")
+    ax_f, ax_m, ax_e = fig.subplots(3, 1, sharex=True, height_ratios=_RATIOS)
+    c = _columns(trace)
+    handles, _ = _draw(ax_f, ax_m, ax_e, c, summary)
+    nf = len(handles) - 8
+    _legend_above(ax_f, handles[:nf], f"interaction forces ({_verdict_line(summary)})")
+    _legend_above(ax_m, handles[nf:nf + 4], "leader motion in task space")
+    _legend_above(ax_e, handles[nf + 4:], "position error of the object centre, actual - desired")
+    _zoom(ax_f, handles[:nf], c, summary)
+    sensor = _sensor(cfg)
+    fig.suptitle(f"{title}\n{_gains(cfg)}" + (f"\n{sensor}" if sensor else ""), fontsize="medium")
     return fig
 
 
 def compare_figure(runs: list[tuple[str, Trace, Summary]]) -> Figure:
-    """The four regimes side by side: a column per run, forces above and motion below."""
+    """The four regimes side by side: a column per run, forces, motion and position error.
+
+    The axis labels are drawn once: left ones on the first column, the motion panel's right
+    (y) axis on the last; tick labels are coloured like their axis.
+    """
     fig = Figure(figsize=COMPARE_SIZE, dpi=DPI, layout="constrained")
-    axes = fig.subplots(2, len(runs), sharex="col", squeeze=False)
+    axes = fig.subplots(3, len(runs), sharex="col", squeeze=False, height_ratios=_RATIOS)
+    legend: dict[str, object] = {}
+    last = len(runs) - 1
     for i, (title, trace, summary) in enumerate(runs):
-        handles = _draw(axes[0, i], axes[1, i], trace, summary)
+        handles, twin = _draw(axes[0, i], axes[1, i], axes[2, i], _columns(trace), summary)
+        for h in handles:
+            legend.setdefault(h.get_label(), h)
         axes[0, i].set_title(f"{title}\n{_verdict_line(summary)}", fontsize="medium")
         if i:
-            axes[0, i].set_ylabel("")
-            axes[1, i].set_ylabel("")
-    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), frameon=False)
+            for ax in axes[:, i]:
+                ax.set_ylabel("")
+        if i != last:
+            twin.set_ylabel("")
+    fig.legend(handles=list(legend.values()), loc="outside lower center", ncol=len(legend), frameon=False,
+               fontsize="small")
     fig.suptitle("Force/position control of two arms: the four gain regimes of the paper (upper: forces; "
-                 "lower: leader motion in task space)", fontsize="large")
+                 "middle: leader motion in task space; lower: position error of the object centre)",
+                 fontsize="large")
     return fig
 
 
 def save(fig: Figure, path: str | Path) -> None:
-    """Write a PNG atomically (temporary name, then rename)."""
+    """Write a PNG atomically (temporary name, then rename).
+
+    The constrained layout is solved once, on an Agg renderer, and then frozen: ``savefig``
+    with a layout engine would otherwise walk every artist once more (a draw without
+    rendering) before the real draw, a fifth or so of the time a save takes.
+    """
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=DPI)
+    canvas = FigureCanvasAgg(fig)
+    engine = fig.get_layout_engine()
+    if engine is not None and not isinstance(engine, PlaceHolderLayoutEngine):
+        engine.execute(fig)
+        fig.set_layout_engine("none")
+    canvas.print_png(tmp)
     tmp.replace(path)

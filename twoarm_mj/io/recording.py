@@ -7,14 +7,19 @@ the stream is flushed and disconnected, which writes the footer, so a killed run
 a truncated ``recording.rrd``.
 
 Entities (every step; a run longer than ``MAX_SAMPLES`` rows keeps every n-th, evenly, see
-:func:`twoarm_mj.analysis.evaluate.sample_rows`): ``force/F`` (F_x, F_y, F_phi) and ``force/dF``; ``error/E`` and
-``error/dE`` (joints 1-3); ``leader/pose`` and ``leader/pose_des`` (x, y, phi); ``torque/leader``
-and ``torque/follower``; ``stability/V`` and ``stability/z`` (||z|| and the ultimate bound of
-Theorem 2 where it applies) and ``stability/V_sdp`` (the SDP certificate's V beside its
-certified level). Events: ``force/verdict`` marks |F| at the end of the run (or where it
-diverged) and ``events`` holds the verdict and reason as text. The 3-D scene is under
-``scene/`` (:mod:`twoarm_mj.io.recording_scene`). The default blueprint opens like the paper's
-figures: force regulation on top, the leader's task-space motion below, the 3-D view beside.
+:func:`twoarm_mj.analysis.evaluate.sample_rows`): ``force/F`` (F_x, F_y, F_phi), ``force/F_measured``
+(what the controllers read, where ``sensing`` makes it differ) and ``force/dF``; ``error/E`` and
+``error/dE`` (joints 1-3); ``leader/x``, ``leader/y`` and ``leader/phi`` (the object centre's
+pose, each beside its desired value); ``torque/leader`` and ``torque/follower``; ``stability/V``
+and ``stability/z`` (||z|| and the ultimate bound of Theorem 2 where it applies) and
+``stability/V_sdp`` (the SDP certificate's V beside its certified level). Events:
+``force/verdict`` marks |F| at the end of the run (or where it diverged) and ``events`` holds
+the verdict and reason as text. The 3-D scene is under ``scene/``
+(:mod:`twoarm_mj.io.recording_scene`). The default blueprint opens like the paper's figures:
+force regulation on top, the leader's x, y and phi below it, each on a plot of its own (a 15 mm
+excursion of y is flat on the metre scale of x), the 3-D view beside; legends sit at the right
+(lower right for x, which ends at the top; upper right elsewhere), away from the transient of
+the first tenths of a second.
 """
 
 from __future__ import annotations
@@ -35,23 +40,24 @@ from twoarm_mj.analysis.metrics import Summary
 from twoarm_mj.io.recording_scene import log_scene
 from twoarm_mj.loop.result import RunResult
 
-__all__ = ["write_recording", "SERIES", "blueprint", "sim_time_ns"]
+__all__ = ["write_recording", "SERIES", "blueprint", "series_values", "sim_time_ns"]
 
 _XYP = [[31, 119, 180], [44, 160, 44], [140, 140, 140]]  # x, y, phi: the PNG figures' colours
-_POSE = [[31, 119, 180], [255, 127, 14], [140, 140, 140]]
-_POSE_DES = [[140, 190, 230], [255, 200, 150], [200, 200, 200]]
+_POSE = [[31, 119, 180], [255, 127, 14], [90, 90, 90]]  # x, y, phi of the object centre: as in the PNGs
+_POSE_DES = [[140, 190, 230], [255, 200, 150], [185, 185, 185]]  # their desired values, lighter
+_READ = [[143, 193, 232], [155, 217, 143], [200, 200, 200]]  # the controllers' reading of F: lighter _XYP
 _JOINTS = [[214, 39, 40], [148, 103, 189], [23, 190, 207]]
 SERIES = {
-    # entity: (trace group, series names, series colours)
+    # entity: (trace group, or trace columns one per series; series names; series colours)
     "force/F": ("force", ["F_x [N]", "F_y [N]", "F_phi [N m]"], _XYP),
     "force/dF": ("force_dot", ["dF_x [N/s]", "dF_y [N/s]", "dF_phi [N m/s]"], _XYP),
     "error/E": ("error", ["E_1 [rad]", "E_2 [rad]", "E_3 [rad]"], _JOINTS),
     "error/dE": ("error_dot", ["dE_1 [rad/s]", "dE_2 [rad/s]", "dE_3 [rad/s]"], _JOINTS),
-    "leader/pose": ("leader_pose", ["x [m]", "y [m]", "phi [rad]"], _POSE),
-    "leader/pose_des": ("leader_pose_des", ["x_des [m]", "y_des [m]", "phi_des [rad]"], _POSE_DES),
+    **{f"leader/{s}": ((f"leader_{s}", f"leader_{s}_des"), [f"{s} [{u}]", f"{s} desired [{u}]"], [c, c_des])
+       for s, u, c, c_des in zip(("x", "y", "phi"), ("m", "m", "rad"), _POSE, _POSE_DES)},
     "torque/leader": ("tau_leader", ["tau_b1 [N m]", "tau_b2 [N m]", "tau_b3 [N m]"], _JOINTS),
     "torque/follower": ("tau_follower", ["tau_a1 [N m]", "tau_a2 [N m]", "tau_a3 [N m]"], _JOINTS),
-    "force/F_measured": ("force_meas", ["F_x read [N]", "F_y read [N]", "F_phi read [N m]"], _POSE_DES),
+    "force/F_measured": ("force_meas", ["F_x read [N]", "F_y read [N]", "F_phi read [N m]"], _READ),
     "torque/saturated_leader": ("sat_leader", ["leader joints clipped"], [[214, 39, 40]]),
     "torque/saturated_follower": ("sat_follower", ["follower joints clipped"], [[148, 103, 189]]),
 }
@@ -68,7 +74,14 @@ _VERDICT_COLOUR = {"converged": [40, 170, 60], "bounded": [230, 160, 20], "diver
 def _series_style(entity: str) -> rr.SeriesLines:
     """The static legend of an entity's series (built once per process: it never changes)."""
     _, names, colours = SERIES[entity]
+    if entity.startswith("leader/"):  # the actual pose wider than the desired drawn over it
+        return rr.SeriesLines(names=names, colors=colours, widths=[3.0, 1.0])
     return rr.SeriesLines(names=names, colors=colours)
+
+
+def series_values(tr, source) -> np.ndarray:
+    """The (rows, series) values of a ``SERIES`` source: a trace group, or columns."""
+    return tr[source] if isinstance(source, str) else np.column_stack([tr[c] for c in source])
 
 
 def sim_time_ns(steps: int, timestep: float) -> np.ndarray:
@@ -76,8 +89,18 @@ def sim_time_ns(steps: int, timestep: float) -> np.ndarray:
     return np.arange(steps, dtype=np.int64) * int(round(timestep * 1e9))
 
 
+_TOP_RIGHT = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)  # runs settle: the upper right is free late on
+_BOTTOM_RIGHT = rrb.PlotLegend(corner=rrb.Corner2D.RightBottom)  # x ends at the top, at its goal
+
+
+def _plot(origin: str, name: str, contents=None, legend=_TOP_RIGHT) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(origin=origin, contents=contents if contents is not None else "$origin/**", name=name,
+                              plot_legend=legend)
+
+
 def blueprint(cfg: Config) -> rrb.Blueprint:
-    """Force regulation on top, the leader's task-space motion below, the 3-D scene beside.
+    """Force regulation on top, the leader's x, y and phi below it (a plot each), the joint
+    errors, torques and stability in tabs, the 3-D scene beside.
 
     The 3-D view looks straight at the arms' plane from in front, centred between the bases.
     """
@@ -86,21 +109,26 @@ def blueprint(cfg: Config) -> rrb.Blueprint:
     distance = 1.3 * max(abs(b.x - a.x), abs(b.y - a.y), 1.0)
     eye = rrb.EyeControls3D(position=[centre[0], centre[1], distance], look_target=centre, eye_up=[0, 1, 0])
     plots = rrb.Vertical(
-        rrb.TimeSeriesView(origin="/force", contents=["/force/F", "/force/F_measured", "/force/verdict"],
-                           name="Force regulation F [N, N m]"),
-        rrb.TimeSeriesView(origin="/leader", name="Leader (object centre) vs desired [m, rad]"),
-        rrb.Tabs(
-            rrb.TimeSeriesView(origin="/error", name="Joint error E, dE"),
-            rrb.TimeSeriesView(origin="/torque", name="Torques [N m]"),
-            rrb.TimeSeriesView(origin="/force", contents="/force/dF", name="dF/dt"),
-            rrb.TimeSeriesView(origin="/stability", name="Lyapunov V, ||z||, certified level"),
+        _plot("/force", "Force regulation F [N, N m]", ["/force/F", "/force/F_measured", "/force/verdict"]),
+        rrb.Vertical(
+            _plot("/leader/x", "Object centre x vs desired [m]", legend=_BOTTOM_RIGHT),
+            _plot("/leader/y", "Object centre y vs desired [m]"),
+            _plot("/leader/phi", "Object phi vs desired [rad]"),
+            name="Leader (object centre) vs desired",
         ),
-        row_shares=[2, 2, 1],
+        rrb.Tabs(
+            _plot("/error/E", "Joint error E [rad]"),
+            _plot("/error/dE", "Joint error rate dE [rad/s]"),
+            _plot("/torque", "Torques [N m]"),
+            _plot("/force/dF", "dF/dt [N/s, N m/s]"),
+            _plot("/stability", "Lyapunov V, ||z||, certified level"),
+        ),
+        row_shares=[2, 3, 1.5],
     )
     return rrb.Blueprint(
         rrb.Horizontal(plots, rrb.Spatial3DView(origin="/scene", name="Scene", eye_controls=eye),
                        column_shares=[3, 2]),
-        rrb.TimePanel(timeline="sim_time"),
+        rrb.TimePanel(timeline="sim_time", state="collapsed"),  # its controls only: the plots get the height
         collapse_panels=True,
     )
 
@@ -125,12 +153,12 @@ def write_recording(result: RunResult, evaluation: Evaluation, path: str | Path)
 
         keep = evaluation.rows  # every row, or evenly decimated for a long run
         everything = indexes_for(keep)
-        for entity, (group, _, _) in SERIES.items():
+        for entity, (source, _, _) in SERIES.items():
             if entity in _ONLY_IF_USED and not _ONLY_IF_USED[entity](tr):
                 continue
             rec.log(entity, _series_style(entity), static=True)
             rec.send_columns(entity, indexes=everything,
-                             columns=rr.Scalars.columns(scalars=np.ascontiguousarray(tr[group][keep])))
+                             columns=rr.Scalars.columns(scalars=np.ascontiguousarray(series_values(tr, source)[keep])))
         _log_verdict(rec, summary, tr, times)
         _log_stability(rec, evaluation, everything)
         log_scene(rec, result, indexes_for)

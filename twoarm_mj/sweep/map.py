@@ -15,7 +15,9 @@ import numpy as np
 import pyarrow as pa
 from matplotlib.figure import Figure
 
-__all__ = ["write_map"]
+from twoarm_mj.sweep.spec import axis_column, axis_unit
+
+__all__ = ["write_map", "map_figure", "axis_label"]
 
 
 def _numeric(values) -> np.ndarray | None:
@@ -25,12 +27,28 @@ def _numeric(values) -> np.ndarray | None:
         return None
 
 
+def axis_label(key: str) -> str:
+    """A sweep axis ``key`` with its unit: ``follower.kp [1/s^2]``, ``scene.object.mass [kg]``,
+    ``task.object_goal.1 [m]`` (one component of a vector); the key alone where none is known."""
+    unit = axis_unit(key)
+    return f"{key} [{unit}]" if unit else key
+
+
 def write_map(table: pa.Table, keys: list[str], path: str | Path) -> None:
     """Draw the map of ``table`` (results.parquet) over ``keys[:2]`` into ``path``."""
+    fig = map_figure(table, keys)
+    tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
+    fig.savefig(tmp)
+    tmp.replace(path)
+
+
+def map_figure(table: pa.Table, keys: list[str]) -> Figure:
+    """The map of ``table`` over ``keys[:2]``: axes labelled with the keys' units, the title
+    counting the points and their verdicts."""
     verdict = np.asarray(table.column("verdict").to_pylist())
     settle = np.asarray([np.nan if v is None else v for v in table.column("settling_time_force").to_pylist()])
-    x = _numeric(table.column(keys[0]).to_pylist())
-    y = _numeric(table.column(keys[1]).to_pylist()) if len(keys) > 1 else np.zeros(len(verdict))
+    x = _numeric(table.column(axis_column(keys[0])).to_pylist())
+    y = _numeric(table.column(axis_column(keys[1])).to_pylist()) if len(keys) > 1 else np.zeros(len(verdict))
     if x is None or y is None:  # categorical axes: plot by index
         x = np.arange(len(verdict), dtype=float) if x is None else x
         y = np.zeros(len(verdict)) if y is None else y
@@ -61,15 +79,15 @@ def write_map(table: pa.Table, keys: list[str], path: str | Path) -> None:
     if not certified:
         certified = "; certificates not computed"
     certified = "\n" + certified.lstrip("; ")
-    ax.set_xlabel(keys[0])
-    ax.set_ylabel(keys[1] if len(keys) > 1 else "")
+    ax.set_xlabel(axis_label(keys[0]))
+    ax.set_ylabel(axis_label(keys[1]) if len(keys) > 1 else "")
     counts = ", ".join(f"{(verdict == v).sum()} {v}" for v in ("converged", "bounded", "diverged"))
     ax.set_title(f"Stability map, {len(verdict)} points: {counts}{certified}", fontsize="medium")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize="small", frameon=False)
+    legend = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize="small", frameon=False)
+    for handle in legend.legend_handles:  # one marker size in the legend: the map's may be large
+        handle.set_sizes([40.0])
     ax.grid(True, alpha=0.3)
-    tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
-    fig.savefig(tmp)
-    tmp.replace(path)
+    return fig
 
 
 def _size(n: int) -> float:

@@ -20,9 +20,11 @@ alias and duplicate-key checks), and a sweep may have at most ``MAX_POINTS`` poi
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +33,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from twoarm_mj.errors import ConfigError, short_repr
 from twoarm_mj.model.config import Config
-from twoarm_mj.model.loading import load_config, read_yaml_file
+from twoarm_mj.model.loading import config_reference, load_config, read_yaml_file
 
-__all__ = ["SweepSpec", "RandomSpec", "load_sweep", "expand_points", "point_configs", "MAX_POINTS"]
+__all__ = ["axis_column", "axis_unit", "SweepSpec", "RandomSpec", "load_sweep", "expand_points", "point_configs", "MAX_POINTS"]
 
 MAX_POINTS = 100_000  # about half an hour at the local engine's 49 points/s; each keeps a Config
 
@@ -97,12 +99,55 @@ def _axis_values(key: str, spec: Any) -> list:
     raise ConfigError([f"grid.{key}: got {short_repr(spec)}; give a list of values or {{linspace: [a, b, n]}}"])
 
 
+def axis_column(key: str) -> str:
+    """The results.parquet column of an axis: its key with ``_`` for ``.`` (``follower.kp`` ->
+    ``follower_kp``), a name SQL takes unquoted; the key itself is the field's ``key`` metadata."""
+    return key.replace(".", "_")
+
+
+def axis_unit(key: str) -> str | None:
+    """The unit of an axis ``key`` as the config reference gives it (``follower.kp`` -> ``1/s^2``,
+    ``task.object_goal.1`` -> ``m``, one component of a vector), or None where none is known."""
+    parts = key.split(".")
+    if parts[0] == "controller_model":  # the controllers' scene: the keys of scene
+        parts[0] = "scene"
+    index = int(parts.pop()) if parts[-1].isdigit() else None
+    parts = ["<i>" if p.isdigit() else p for p in parts]  # an item of a list (scene.links.1.mass)
+    unit = _units().get(".".join(parts))
+    if unit is None:
+        return None
+    units = [u.strip() for u in unit.split(",")]
+    if index is not None and len(units) > 1:
+        return units[index] if index < len(units) else unit
+    return units[0] if len(set(units)) == 1 else unit
+
+
+@functools.lru_cache(maxsize=1)
+def _units() -> dict[str, str]:
+    """{config key: its unit, the last [...] of its description in the config reference}."""
+    out = {}
+    for key, _, description in config_reference():
+        unit = re.findall(r"\[([^\[\]]+)\]", description)
+        if unit:
+            out[key] = unit[-1]
+    return out
+
+
+def _check_columns(keys: list[str]) -> None:
+    columns = [axis_column(k) for k in keys]
+    clash = sorted({c for c in columns if columns.count(c) > 1})
+    if clash:
+        raise ConfigError([f"sweep: axes {[k for k in keys if axis_column(k) in clash]} make the same results "
+                           f"column {clash[0]!r}"])
+
+
 def expand_points(spec: SweepSpec) -> tuple[list[str], list[dict[str, Any]]]:
     """The axis keys and one {key: value} per point, in a fixed order."""
     if (spec.grid is None) == (spec.random is None):
         raise ConfigError(["sweep: give exactly one of grid or random"])
     if spec.grid is not None:
         keys = list(spec.grid)
+        _check_columns(keys)
         values = [_axis_values(k, spec.grid[k]) for k in keys]
         if (n := math.prod(len(v) for v in values)) > MAX_POINTS:
             raise ConfigError([f"sweep: grid makes {n:,} points ({' x '.join(str(len(v)) for v in values)}); "
@@ -113,6 +158,7 @@ def expand_points(spec: SweepSpec) -> tuple[list[str], list[dict[str, Any]]]:
         raise ConfigError([f"random.samples: got {r.samples:,}; at most {MAX_POINTS:,} are allowed"])
     rng = np.random.default_rng(r.seed)
     keys = list(r.axes)
+    _check_columns(keys)
     columns = {}
     for key in keys:
         kind, args = next(iter(r.axes[key].items()))
@@ -155,18 +201,32 @@ def _describe_sweep(exc: ValidationError) -> list[str]:
 def point_configs(spec: SweepSpec, sweep_dir: Path, points: list[dict]) -> list[Config]:
     """Validated configs of every point; bad values are reported with the point's index."""
     base = (sweep_dir / spec.base).resolve()
-    configs, problems = [], []
+    configs, problems, failed = [], {}, 0
     for i, params in enumerate(points):
         sets = [*spec.set, *(f"{k}={json.dumps(v, default=str)}" for k, v in params.items())]
         try:
             configs.append(load_config(base, sets))
-        except ConfigError as exc:  # the point's values in a bounded repr: they may be big
-            problems += [f"point {i} ({short_repr(params, 120)}): {line}" for line in exc.problems]
-            if len(problems) >= 10:
+        except ConfigError as exc:
+            failed += 1
+            for line in exc.problems:  # one problem, whatever its value: "key: got X; rule" -> "key: rule"
+                problems.setdefault(_GOT.sub("", line), []).append((i, params, line))
+            if failed >= MAX_FAILED:
                 break
     if problems:
-        raise ConfigError(problems)
+        raise ConfigError([_one_line(where, failed >= MAX_FAILED) for where in problems.values()])
     return configs
+
+
+MAX_FAILED = 1000  # points a bad sweep is checked at before it is reported
+_GOT = re.compile(r"got .*?; ")
+
+
+def _one_line(where: list, stopped: bool) -> str:
+    """A problem of a sweep in one line: the first point that has it, and how many more do."""
+    i, params, line = where[0]
+    more = len(where) - 1
+    tail = f"; the same at {more}{'+' if stopped else ''} more point{'s' if more > 1 else ''}" if more else ""
+    return f"point {i} ({short_repr(params, 120)}): {line}{tail}"
 
 
 # --------------------------------------------------------------------------------------------
