@@ -83,7 +83,9 @@ def table(results: dict[str, dict[str, np.ndarray]]) -> str:
 def _axes(rows: dict[str, np.ndarray], sweep: Path) -> tuple[str, str]:
     import yaml
 
-    keys = list((yaml.safe_load(sweep.read_text()).get("grid") or {}).keys())
+    from twoarm_mj.sweep.spec import axis_column
+
+    keys = [axis_column(k) for k in (yaml.safe_load(sweep.read_text()).get("grid") or {})]
     return keys[0], keys[1] if len(keys) > 1 else keys[0]
 
 

@@ -230,14 +230,3 @@ def test_no_initial_force_and_a_model_error_are_handled_as_the_theorems_say():
     assert certify(cfg).paper.persists
     assert evaluate(simulate(cfg)).stability["paper"]["theorem"] == 2
 
-
-def test_the_lyapunov_equation_solves_for_a_stable_matrix_and_refuses_a_singular_one():
-    from twoarm_mj.analysis.sdp import lyapunov_equation
-
-    rng = np.random.default_rng(3)
-    A = rng.normal(size=(12, 12)) - 5 * np.eye(12)
-    X = lyapunov_equation(A)
-    assert np.abs(A.T @ X + X @ A + np.eye(12)).max() < 1e-10
-    assert np.linalg.eigvalsh((X + X.T) / 2).min() > 0  # A is Hurwitz here: X is positive definite
-    with pytest.raises(np.linalg.LinAlgError):
-        lyapunov_equation(np.diag([1.0, -1.0]))  # eigenvalues summing to zero: no unique solution

@@ -121,3 +121,38 @@ def test_light_commands_do_not_import_the_heavy_libraries(argv, allowed):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
     imported = set(done.stderr.split()) - set(allowed)
     assert not imported, f"{argv} imported {sorted(imported)}"
+
+
+def test_messages_speak_the_testbeds_words(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("simulation: {duration: 1}\nleader: {kd: 5x}\nsensing: {force_noise: x}\ntask: {move_time: y}\n")
+    result = invoke("run", bad, "--no-recording")
+    assert result.exit_code == 2
+    lines = result.output.splitlines()
+    assert any(line.startswith("error: simulation: unknown key (did you mean 'sim'?)") for line in lines), lines
+    assert "error: leader.kd: got '5x'; must be a number (the same on all three) or a list of three numbers" in lines
+    assert "error: sensing.force_noise: got 'x'; must be a list of three numbers" in lines
+    assert "error: task.move_time: got 'y'; must be a number" in lines
+    assert "valid tuple" not in result.output and "Input should" not in result.output
+
+
+def test_a_sweep_reports_each_problem_once_not_once_per_point(tmp_path):
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(yaml.safe_dump({"base": str(ROOT / "configs/fig3_critical.yaml"),
+                                     "grid": {"follower.kp": [-1, -2, -3, 400], "follower.kd": [1, 2, 3]}}, sort_keys=False))
+    result = invoke("sweep", sweep, "--out", tmp_path / "o")
+    assert result.exit_code == 2 and not (tmp_path / "o").exists()
+    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert errors == ["error: point 0 ({'follower.kd': 1, 'follower.kp': -1}): follower.kp: got -1; "
+                      "must be greater than or equal to 0; the same at 8 more points"], errors
+
+
+def test_figures_refuses_before_drawing_anything_when_a_run_folder_it_needs_is_taken(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    other = invoke("run", ROOT / "configs" / "fig2_overdamped.yaml", "--no-recording", "--no-certificates",
+                   "--set", "sim.duration=0.1", "--out", tmp_path / "runs" / "fig5_small_gains")
+    assert other.exit_code == 0, other.output  # fig5's folder now holds fig2's run
+    result = invoke("figures", "--configs", ROOT / "configs")
+    assert result.exit_code == 2 and "runs/fig5_small_gains" in result.output and "--force" in result.output
+    assert not (tmp_path / "figures").exists() and sorted(p.name for p in (tmp_path / "runs").iterdir()) == \
+        ["fig5_small_gains"], "nothing simulated, nothing drawn"

@@ -100,7 +100,7 @@ def test_sweep_writes_results_and_map_and_resume_runs_only_what_is_missing(tmp_p
     assert res.exit_code == 0, res.output
     table = _results(out)
     assert table.num_rows == 6 and table.column("point").to_pylist() == list(range(6))
-    assert table.column("follower.kp").to_pylist() == [100.0] * 3 + [900.0] * 3
+    assert table.column("follower_kp").to_pylist() == [100.0] * 3 + [900.0] * 3
     assert set(table.column("verdict").to_pylist()) <= {"converged", "bounded", "diverged"}
     assert (out / "map.png").stat().st_size > 10_000
     # a second run into the same folder must not overwrite it

@@ -159,17 +159,6 @@ class Balanced:
     lambda_max: float
 
 
-def lyapunov_equation(A: np.ndarray) -> np.ndarray:
-    """X solving A^T X + X A = -I (Kronecker form; 144 unknowns for the 12-state error system).
-
-    Raises ``np.linalg.LinAlgError`` when two eigenvalues of A sum to zero (no unique solution).
-    """
-    n = A.shape[0]
-    eye = np.eye(n)
-    K = np.kron(eye, A.T) + np.kron(A.T, eye)  # vec(A^T X) + vec(X A), column-major vec
-    return np.linalg.solve(K, -eye.reshape(-1, order="F")).reshape(n, n, order="F")
-
-
 def balance_and_solve(M: np.ndarray, mids: np.ndarray, chords: np.ndarray) -> tuple[Balanced | None, str]:
     """Solve the SDP for the closed-loop matrices M (K, 12, 12) at the samples, in balanced
     coordinates, and check it between them.
@@ -180,10 +169,14 @@ def balance_and_solve(M: np.ndarray, mids: np.ndarray, chords: np.ndarray) -> tu
             SAFETY times the largest ||S (M_mid - chord) S^-1||, and the LMIs' margin is the
             worst over samples and midpoints.
     """
+    from scipy.linalg import solve_continuous_lyapunov  # noqa: PLC0415 - 0.07 s of import, only here
+    # (Bartels-Stewart on the 12 x 12 Schur form: its bits do not depend on BLAS's thread count, as
+    # a Kronecker-form solve's do, so a point's certificate is the same on every engine)
+
     try:
         with warnings.catch_warnings():  # a mean M with eigenvalues summing to 0 is not stable: said below
             warnings.simplefilter("ignore", RuntimeWarning)
-            P0 = lyapunov_equation(M.mean(axis=0))
+            P0 = solve_continuous_lyapunov(M.mean(axis=0).T, -np.eye(M.shape[1]))
         w, V = np.linalg.eigh((P0 + P0.T) / 2)
     except (ValueError, np.linalg.LinAlgError):
         return None, "the mean linearisation is not stable"

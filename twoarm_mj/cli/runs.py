@@ -39,10 +39,10 @@ def run(
         sim = Simulation(cfg)
         with Interrupts(say, "stopping the run and saving the steps done") as interrupts, \
                 RunFolder(target, force=force, recording=not no_recording, plot=plot, steps=sim.steps, say=say,
-                          certificates=not no_certificates) as folder:
+                          certificates=not no_certificates, title=" ".join([path.stem, *(sets or [])])) as folder:
             bar = LazyProgress(f"simulating {config.name}")  # the folder is checked and locked: now simulate
             try:
-                result = sim.run(progress=bar, writer=folder.trace_writer(), stop_requested=lambda: interrupts.requested)
+                result = sim.run(progress=bar, writer=folder.trace_writer(cfg), stop_requested=lambda: interrupts.requested)
             finally:
                 bar.close()
             summary = folder.finish(result)
@@ -70,7 +70,7 @@ def figures(
     def body() -> None:
         from twoarm_mj.io.figures import PAPER_FIGURES, compare_figure, run_figure, save
         from twoarm_mj.io.ownership import check_overwritable, write_marker
-        from twoarm_mj.io.rundir import run_folder, run_or_reuse
+        from twoarm_mj.io.rundir import reusable, run_folder, run_or_reuse
         from twoarm_mj.io.safety import Interrupts, locked
         from twoarm_mj.model.loading import load_config
 
@@ -89,6 +89,8 @@ def figures(
         names = [f"{key}.png" for key in PAPER_FIGURES] + ["compare.png"]
         configs = {key: load_config(paths[key], sets or []) for key in PAPER_FIGURES}  # all checked first
         check_overwritable(out_dir, "figures", names)  # before any simulation
+        for key in PAPER_FIGURES:  # every run folder too: a refusal after a figure was drawn would be too late
+            reusable(configs[key], run_folder(runs_dir, paths[key], sets or []), force=force)
         with Interrupts(say, "saving the run under way, then stopping") as interrupts, locked(out_dir):
             out_dir.mkdir(parents=True, exist_ok=True)
             write_marker(out_dir, "figures", names)

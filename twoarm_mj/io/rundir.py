@@ -25,14 +25,16 @@ import numpy as np
 from twoarm_mj.analysis.evaluate import MAX_SAMPLES, evaluate
 from twoarm_mj.analysis.metrics import Summary
 from twoarm_mj.errors import ConfigError
+from twoarm_mj.io.provenance import parquet_metadata, run_provenance
 from twoarm_mj.io.ownership import check_replaceable, read_marker, write_marker
 from twoarm_mj.io.safety import check_writable_target, clean_leftovers, locked, swap_into_place
 from twoarm_mj.loop import RunResult, Simulation
+from twoarm_mj.loop.simulation import backend_for
 from twoarm_mj.loop.trace import Trace, TraceWriter
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.loading import load_config
 
-__all__ = ["RunFolder", "write_run", "read_run", "StoredRun", "run_or_reuse", "check_target", "run_folder",
+__all__ = ["RunFolder", "write_run", "read_run", "StoredRun", "reusable", "run_or_reuse", "check_target", "run_folder",
            "FILES", "BYTES_PER_ROW"]
 
 FILES = ("trace.parquet", "summary.json", "config.yaml", "recording.rrd")
@@ -53,6 +55,10 @@ def _json_safe(value):
     return value
 
 
+def _provenance(cfg: Config, backend: str | None) -> dict:
+    return run_provenance(cfg.model_dump_json(), backend)
+
+
 def check_target(out: Path, *, force: bool) -> None:
     """Refuse a run folder target that writing there would lose (see :mod:`twoarm_mj.io.ownership`):
     an existing run folder of twoarm-mj is replaced only with ``force``, anything else never."""
@@ -70,10 +76,10 @@ class RunFolder:
     """
 
     def __init__(self, out: str | Path, *, force: bool, recording: bool = True, plot: bool = False,
-                 steps: int | None = None, say=_say, certificates: bool = True):
+                 steps: int | None = None, say=_say, certificates: bool = True, title: str | None = None):
         self.out, self.force, self.recording, self.plot, self.steps, self.say = Path(out), force, recording, plot, \
             steps, say
-        self.certificates = certificates
+        self.certificates, self.title = certificates, title
         self.tmp: Path | None = None
         self._lock = None
 
@@ -107,18 +113,20 @@ class RunFolder:
                                f"'{self.out.parent}', which has {free / 2**30:.3g} GiB free; shorten sim.duration, "
                                "lengthen sim.control_period, or choose another --out"])
 
-    def trace_writer(self) -> TraceWriter:
-        """Where the run streams its rows: the temporary folder's trace.parquet."""
-        return TraceWriter(self.tmp / "trace.parquet")
+    def trace_writer(self, cfg: Config) -> TraceWriter:
+        """Where the run of ``cfg`` streams its rows: the temporary folder's trace.parquet."""
+        return TraceWriter(self.tmp / "trace.parquet", metadata=parquet_metadata(_provenance(cfg, backend_for(cfg))))
 
     def finish(self, result: RunResult) -> Summary:
         """Write the run's files and swap the folder into place; returns the summary."""
         tmp = self.tmp
         evaluation = evaluate(result, certificates=self.certificates)
         summary = evaluation.summary
+        prov = _provenance(result.config, result.backend)
         if result.trace.path is None or result.trace.path.resolve() != (tmp / "trace.parquet").resolve():
-            result.trace.write_parquet(tmp / "trace.parquet")
-        (tmp / "summary.json").write_text(json.dumps(_json_safe(summary.to_dict()), indent=2, allow_nan=False) + "\n")
+            result.trace.write_parquet(tmp / "trace.parquet", metadata=parquet_metadata(prov))
+        record = {**summary.to_dict(), "provenance": prov}
+        (tmp / "summary.json").write_text(json.dumps(_json_safe(record), indent=2, allow_nan=False) + "\n")
         (tmp / "config.yaml").write_text(result.config.to_yaml())
         if self.recording:
             from twoarm_mj.io.recording import write_recording  # rerun only when asked
@@ -127,7 +135,7 @@ class RunFolder:
         if self.plot:
             from twoarm_mj.io.figures import run_figure, save  # matplotlib only when asked
 
-            save(run_figure(result.trace, summary, result.config, title=self.out.name), tmp / "plot.png")
+            save(run_figure(result.trace, summary, result.config, title=self.title or self.out.name), tmp / "plot.png")
         check_target(self.out, force=self.force)  # again: the folder may have changed while we ran
         old = self.out.with_name(f".{self.out.name}.{os.getpid()}.old")
         swap_into_place(tmp, self.out, old)
@@ -162,14 +170,17 @@ class StoredRun:
     config: Config
     trace: Trace
     summary: Summary
+    provenance: dict | None = None  # what produced it (twoarm_mj.io.provenance.run_provenance)
 
 
 def read_run(path: str | Path) -> StoredRun:
     """Read a run folder written by :class:`RunFolder`."""
     path = Path(path)
     try:
-        summary = Summary(**json.loads((path / "summary.json").read_text()))
-        return StoredRun(path, load_config(path / "config.yaml"), Trace.read_parquet(path / "trace.parquet"), summary)
+        record = json.loads((path / "summary.json").read_text())
+        prov = record.pop("provenance", None)
+        return StoredRun(path, load_config(path / "config.yaml"), Trace.read_parquet(path / "trace.parquet"),
+                         Summary(**record), prov)
     except ConfigError:
         raise
     except (OSError, ValueError, TypeError, KeyError) as exc:  # missing files, another version's columns
@@ -185,22 +196,16 @@ def run_folder(runs: Path, config: Path, sets: list[str] | tuple[str, ...] = ())
     return runs / f"{config.stem}-{hashlib.sha256(chr(10).join(sets).encode()).hexdigest()[:8]}"
 
 
-def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force: bool = False,
-                 stop_requested=None) -> tuple[StoredRun, bool]:
-    """The run folder ``out`` of ``cfg``: reused if it holds exactly this config's finished run
-    (with or without its recording: ``figures`` and ``analyze`` need only the trace and the
-    summary), else simulated, with a recording when ``recording``.
-
-    A folder that holds another run, or an interrupted one, is replaced only with ``force``.
-
-    Returns:
-        (the run, whether it was reused).
-    """
+def reusable(cfg: Config, out: str | Path, *, force: bool = False) -> StoredRun | None:
+    """The finished run of ``cfg`` in ``out`` to reuse (with or without its recording: ``figures``
+    and ``analyze`` need only the trace and the summary), or None when ``out`` may be (re)written;
+    ConfigError when it holds another run, or an interrupted one, and not ``force``. Nothing is
+    written: commands check every folder they will use before the first simulation."""
     out = Path(out)
     try:
         stored = read_run(out)
         if stored.config == cfg and stored.summary.verdict != "interrupted":
-            return stored, True
+            return stored
         what = "an interrupted run of this config" if stored.config == cfg else "another run than this config's"
     except ConfigError:
         what = "another run than this config's"  # missing, partial or from another version
@@ -210,7 +215,22 @@ def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force:
         if force or read_marker(out) is None:
             raise
         raise ConfigError([f"'{out}' holds {what}; pass --force to replace it"]) from exc
+    return None
+
+
+def run_or_reuse(cfg: Config, out: str | Path, *, recording: bool = True, force: bool = False,
+                 stop_requested=None) -> tuple[StoredRun, bool]:
+    """The run folder ``out`` of ``cfg``: reused if :func:`reusable`, else simulated (with a
+    recording when ``recording``).
+
+    Returns:
+        (the run, whether it was reused).
+    """
+    out = Path(out)
+    stored = reusable(cfg, out, force=force)
+    if stored is not None:
+        return stored, True
     sim = Simulation(cfg)
     with RunFolder(out, force=force, recording=recording, steps=sim.steps) as folder:
-        folder.finish(sim.run(writer=folder.trace_writer(), stop_requested=stop_requested))
+        folder.finish(sim.run(writer=folder.trace_writer(cfg), stop_requested=stop_requested))
     return read_run(out), False

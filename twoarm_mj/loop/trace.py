@@ -22,7 +22,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-__all__ = ["COLUMNS", "Trace", "TraceWriter", "col", "CHUNK"]
+__all__ = ["COLUMNS", "UNITS", "COUNTS", "Trace", "TraceWriter", "col", "CHUNK"]
 
 CHUNK = 16384  # rows a trace is written and read in (a Parquet row group): about 6.5 MB
 
@@ -54,6 +54,19 @@ _GROUPS = {
     "sat_follower": ["sat_follower"],
 }
 COLUMNS: list[str] = [name for names in _GROUPS.values() for name in names]
+
+_GROUP_UNITS = {  # per group, per column of it; written as each Parquet field's "unit" metadata
+    "time": ["s"], "force": ["N", "N", "N m"], "force_dot": ["N/s", "N/s", "N m/s"], "error": ["rad"] * 3,
+    "error_dot": ["rad/s"] * 3, "leader_pose": ["m", "m", "rad"], "leader_pose_des": ["m", "m", "rad"],
+    "tau_leader": ["N m"] * 3, "tau_follower": ["N m"] * 3, "leader_q": ["rad"] * 3, "leader_qd": ["rad/s"] * 3,
+    "follower_q": ["rad"] * 3, "follower_qd": ["rad/s"] * 3, "follower_det": ["1"], "dist_leader": ["N m"] * 3,
+    "dist_follower": ["N m"] * 3, "force_meas": ["N", "N", "N m"], "sat_leader": ["joints"],
+    "sat_follower": ["joints"],
+}
+UNITS: dict[str, str] = {"step": "1", **{n: u for g, names in _GROUPS.items() for n, u in zip(names, _GROUP_UNITS[g])}}
+"""The unit of every column (``1``: a pure number)."""
+COUNTS = ("sat_leader", "sat_follower")
+"""Columns that count (joints clipped): integers in the Parquet file, floats in a row array."""
 
 
 def _slices() -> dict[str, slice]:
@@ -122,26 +135,47 @@ class Trace:
             yield k0, rows
             k0 += len(rows)
 
-    def write_parquet(self, path: str | Path) -> None:
-        writer = TraceWriter(path)
+    def write_parquet(self, path: str | Path, metadata: dict[str, str] | None = None) -> None:
+        writer = TraceWriter(path, metadata=metadata)
         for _, rows in self.chunks():
             writer.write(rows)
         writer.close()
 
+    def to_arrow(self) -> pa.Table:
+        """The trace as a pyarrow Table: ``step`` and every column, with units (and, read from a
+        file, its provenance) in the schema's metadata."""
+        if self.path is not None:
+            return pq.read_table(self.path)
+        return _table(self._data, 0)
 
-def _table(rows: np.ndarray, k0: int) -> pa.Table:
+    def to_pandas(self):
+        """The trace as a pandas DataFrame (pandas is not a dependency: install it to use this)."""
+        try:
+            import pandas  # noqa: F401
+        except ImportError:
+            raise ImportError("Trace.to_pandas needs pandas: pip install pandas (or use to_arrow)") from None
+        return self.to_arrow().to_pandas()
+
+
+_FIELDS = [pa.field("step", pa.int64(), metadata={"unit": "1"})] + [
+    pa.field(n, pa.int32() if n in COUNTS else pa.float64(), metadata={"unit": UNITS[n]}) for n in COLUMNS]
+
+
+def _table(rows: np.ndarray, k0: int, metadata: dict[str, str] | None = None) -> pa.Table:
     arrays = [pa.array(np.arange(k0, k0 + len(rows), dtype=np.int64))]
-    arrays += [pa.array(np.ascontiguousarray(rows[:, i])) for i in range(len(COLUMNS))]
-    return pa.table(arrays, names=["step", *COLUMNS])
+    arrays += [pa.array(np.ascontiguousarray(rows[:, i]).astype(np.int32) if n in COUNTS else
+                        np.ascontiguousarray(rows[:, i])) for i, n in enumerate(COLUMNS)]
+    return pa.Table.from_arrays(arrays, schema=pa.schema(_FIELDS, metadata=metadata))
 
 
 class TraceWriter:
     """A run's rows as the loop makes them, window by window: kept in memory (``path`` None), or
     streamed to ``path`` in Parquet row groups of ``row_group`` rows, so that a run's memory does
-    not grow with its length."""
+    not grow with its length. ``metadata`` goes into the file's schema (its provenance)."""
 
-    def __init__(self, path: str | Path | None = None, *, row_group: int = CHUNK):
-        self.path, self.row_group = None if path is None else Path(path), row_group
+    def __init__(self, path: str | Path | None = None, *, row_group: int = CHUNK,
+                 metadata: dict[str, str] | None = None):
+        self.path, self.row_group, self.metadata = None if path is None else Path(path), row_group, metadata
         self._pending: list[np.ndarray] = []
         self._buffered = self._written = 0
         self._writer: pq.ParquetWriter | None = None
@@ -156,7 +190,7 @@ class TraceWriter:
     def _flush(self, everything: bool = False) -> None:
         rows = np.concatenate(self._pending) if self._pending else np.zeros((0, len(COLUMNS)))
         n = len(rows) if everything else len(rows) - len(rows) % self.row_group  # whole row groups only
-        table = _table(rows[:n], self._written)
+        table = _table(rows[:n], self._written, self.metadata)
         if self._writer is None:
             self._writer = pq.ParquetWriter(self.path, table.schema)
         self._writer.write_table(table, row_group_size=self.row_group)

@@ -124,7 +124,7 @@ def _describe(exc: ValidationError) -> list[str]:
         loc = [p for i, p in enumerate(raw) if not (i and raw[i - 1].isdigit() and p in _TAGS)]
         if err["type"] == "extra_forbidden":
             allowed = _keys_at(raw[:-1])
-            hint = difflib.get_close_matches(loc[-1], allowed, n=1)
+            hint = _suggest(loc[-1], allowed)
             lines.append(f"{'.'.join(loc)}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
                          + f"; allowed here: {', '.join(allowed)}")
             continue
@@ -139,6 +139,12 @@ def _describe(exc: ValidationError) -> list[str]:
         msg = err["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
         if err["type"] == "missing":
             msg = "missing, and required"
+        if err["type"] in ("tuple_type", "list_type"):
+            n, scalar = _length_at(loc)
+            msg = (f"must be {'a number (the same on all three) or ' if scalar else ''}a list of "
+                   f"{_NUMBERS.get(n, n)} numbers") if n else "must be a list"
+        if err["type"] in ("float_parsing", "float_type", "int_parsing", "int_type"):
+            msg = "must be a number"
         if err["type"] in ("model_type", "dict_type"):
             keys = _keys_at([p for p in loc if not p.isdigit()])
             msg = f"must be a mapping with keys {', '.join(keys)}" if keys else msg
@@ -170,6 +176,37 @@ def _keys_at(loc: list[str]) -> list[str]:
             return []
         models = _models_in(fields[0].annotation)
     return list(models[0].model_fields) if len(models) == 1 else []
+
+
+_NUMBERS = {2: "two", 3: "three", 4: "four"}
+
+
+def _suggest(word: str, allowed: list[str]) -> list[str]:
+    """The allowed key the user probably meant: one the word starts with or that starts with it
+    (``simulation`` -> ``sim``), else the closest spelling."""
+    lowered = word.lower()
+    prefix = [a for a in allowed if min(len(a), len(lowered)) >= 3 and (lowered.startswith(a) or a.startswith(lowered))]
+    return prefix[:1] or difflib.get_close_matches(word, allowed, n=1)
+
+
+def _length_at(loc: list[str]) -> tuple[int | None, bool]:
+    """(How many items the fixed-length list field at ``loc`` holds, or None; whether it takes one
+    number for all of them)."""
+    if not loc:
+        return None, False
+    models: list[type[BaseModel]] = [Config]
+    for part in loc[:-1]:
+        if part.isdigit():
+            continue
+        fields = [m.model_fields[part] for m in models if part in m.model_fields]
+        if not fields:
+            return None, False
+        models = _models_in(fields[0].annotation) or models
+    fields = [m.model_fields[loc[-1]] for m in models if loc[-1] in m.model_fields]
+    args = typing.get_args(fields[0].annotation) if fields else ()
+    scalar = bool(fields) and any(getattr(getattr(v, "func", None), "__name__", "") == "_broadcast3"
+                                  for v in fields[0].metadata)
+    return (len(args) if args and Ellipsis not in args else None), scalar
 
 
 def _tag(model: type[BaseModel]) -> str | None:

@@ -36,7 +36,7 @@ from twoarm_mj.loop.native import run_batch
 from twoarm_mj.loop.params import LoopParams
 from twoarm_mj.model.config import Config
 
-__all__ = ["run_chunk", "LocalEngine", "row_of", "ROW_FIELDS"]
+__all__ = ["run_chunk", "LocalEngine", "row_of", "ROW_FIELDS", "RESULT_UNITS"]
 
 # (row column, section of the stability report, its key)
 ROW_FIELDS = (
@@ -50,6 +50,20 @@ ROW_FIELDS = (
     ("sdp_initial_level", "sdp", "initial_level"), ("sdp_holds_initial", "sdp", "holds_initial"),
     ("sdp_max_level", "sdp", "max_level"), ("sdp_agrees", "sdp", "agrees"),
 )
+
+
+RESULT_UNITS = {  # the unit of each results.parquet column (``1``: a pure number; none for text and flags)
+    "diverged_at": "s", "steps": "1", "simulated_time": "s", "force_band": "N", "position_band": "m",
+    "max_force_norm": "N", "final_force_norm": "N", "settling_time_force": "s", "settling_time_position": "s",
+    "max_tracking_error": "m", "final_tracking_error": "m", "max_joint_error": "rad", "wall_time": "s",
+    "saturated_steps": "1", "lambda_c": "1/s", "lambda_mc": "1/s", "lambda_g": "1/s^2",
+    "lambda_3": "mixed: max(2, lambda_mc) (docs/stability.md)", "paper_lambda2": "mixed (docs/stability.md)",
+    "paper_threshold": "mixed (docs/stability.md)", "paper_time_unit": "s", "paper_force_unit": "N",
+    "paper_best_lambda2": "mixed, in the best units (docs/stability.md)",
+    "paper_best_threshold": "mixed, in the best units (docs/stability.md)", "paper_no_units_bound": "1",
+    "sdp_decay_rate": "1/s", "sdp_level": "V (docs/stability.md)", "sdp_initial_level": "V (docs/stability.md)",
+    "sdp_max_level": "V (docs/stability.md)",
+}
 
 
 def row_of(cfg: Config, summary: Summary, stability: dict | None) -> dict:

@@ -21,11 +21,12 @@ import yaml
 
 from twoarm_mj.errors import ConfigError
 from twoarm_mj.io.ownership import check_replaceable, read_marker, write_marker
-from twoarm_mj.io.provenance import code_version
+from twoarm_mj.io.provenance import code_version, parquet_metadata, run_provenance
 from twoarm_mj.io.safety import check_writable_target
 from twoarm_mj.model.loading import load_config, load_yaml
 from twoarm_mj.model.scene import MJCF_PATH
-from twoarm_mj.sweep.spec import expand_points, load_sweep, point_configs
+from twoarm_mj.sweep.engines import RESULT_UNITS
+from twoarm_mj.sweep.spec import axis_column, axis_unit, expand_points, load_sweep, point_configs
 
 __all__ = ["Sweep", "SWEEP_FILES"]
 
@@ -156,19 +157,20 @@ class Sweep:
 
     def _table(self, ids: list[int], rows: list[dict]) -> pa.Table:
         """One chunk's rows with a fixed schema, so every chunk concatenates with the others."""
-        arrays, fields = [pa.array(ids, pa.int64())], [pa.field("point", pa.int64())]
+        arrays, fields = [pa.array(ids, pa.int64())], [pa.field("point", pa.int64(), metadata={"unit": "1"})]
         for key in self.keys:
             values = [self.points[i][key] for i in ids]
+            meta = {"key": key, "unit": axis_unit(key) or ""}
             if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
                 arrays.append(pa.array([float(v) for v in values], pa.float64()))
-                fields.append(pa.field(key, pa.float64()))
+                fields.append(pa.field(axis_column(key), pa.float64(), metadata=meta))
             else:  # lists, strings: as JSON text
                 arrays.append(pa.array([json.dumps(v) for v in values], pa.string()))
-                fields.append(pa.field(key, pa.string()))
+                fields.append(pa.field(axis_column(key), pa.string(), metadata=meta))
         for name in rows[0]:
             kind = _RESULT_TYPES.get(name, pa.float64())
             arrays.append(pa.array([r[name] for r in rows], kind))
-            fields.append(pa.field(name, kind))
+            fields.append(pa.field(name, kind, metadata={"unit": RESULT_UNITS.get(name, "")}))
         return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
     def run(self, engine: Callable[[list[list[dict]], int], Iterable[tuple[int, tuple]]], *,
@@ -193,6 +195,10 @@ class Sweep:
     def gather(self) -> pa.Table:
         tables = [pq.read_table(self._chunk_file(c)) for c in range(len(self.chunks))]
         table = pa.concat_tables(tables).sort_by("point")
+        base = load_config((self.path.parent / self.spec.base).resolve(), list(self.spec.set))
+        prov = run_provenance(base.model_dump_json(), None, sweep_sha256=hashlib.sha256(
+            json.dumps(self._resolved(), sort_keys=True).encode()).hexdigest()[:16], points=len(self.points))
+        table = table.replace_schema_metadata(parquet_metadata(prov))  # "config_sha256": the base config's
         tmp = self.out / ".results.parquet.tmp"
         pq.write_table(table, tmp)
         tmp.replace(self.out / "results.parquet")
