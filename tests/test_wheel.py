@@ -51,12 +51,14 @@ def test_the_wheel_runs_a_built_in_config_and_the_figures_from_an_empty_folder(i
     assert Path(where).is_relative_to(installed.parent), where  # the wheel's copy, not the checkout
     assert not (Path(where).parent / "bundled").is_symlink()
 
-    run = _cli(installed, tmp_path, "run", "fig3_critical", "--no-recording")
+    short = ["--set", "sim.duration=1.5"]  # the paper's regimes are told apart by then; the test is the package
+    run = _cli(installed, tmp_path, "run", "fig3_critical", "--no-recording", *short)
     assert run.returncode == 0, run.stderr
-    summary = json.loads((tmp_path / "runs" / "fig3_critical" / "summary.json").read_text())
-    assert summary["verdict"] == "converged"
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert folder.name.startswith("fig3_critical-")
+    assert json.loads((folder / "summary.json").read_text())["verdict"] == "converged"
 
-    figs = _cli(installed, tmp_path, "figures")
+    figs = _cli(installed, tmp_path, "figures", *short)
     assert figs.returncode == 0, figs.stderr
     assert sorted(p.name for p in (tmp_path / "figures").glob("*.png")) == \
         ["compare.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png"]
