@@ -178,3 +178,30 @@ def test_streamed_certificate_checks_equal_the_single_run_analysis():
                 assert row[column] == value, column
     names = [c.lower() for c in rows[0]]
     assert len(names) == len(set(names)), "no two columns differ only in case (DuckDB folds them)"
+
+
+def test_the_euler_preset_keeps_the_gain_sweeps_verdicts_and_settling_times(tmp_path, root):
+    """README, Performance: on sweeps/gains.yaml Euler gives RK4's verdict at 1023 of 1024 points
+    (the one apart, kp 332, kd 85, sits on the bounded/diverged boundary) and force settling
+    times within 1 ms at the median, 9.7 ms at the 95th percentile (187 ms at most). Held here
+    on a regular 8 x 4 sub-grid of it."""
+    grid = {"follower.kp": np.linspace(100, 2500, 32)[::4].tolist(), "follower.kd": np.linspace(5, 160, 32)[::8].tolist()}
+    tables = {}
+    for integrator in ("RK4", "Euler"):
+        spec = {"base": str(root / "configs/fig3_critical.yaml"), "set": ["sim.duration=2.0"], "grid": grid,
+                "chunk": 32, "certificates": False, **({"integrator": integrator} if integrator != "RK4" else {})}
+        (tmp_path / f"{integrator}.yaml").write_text(yaml.safe_dump(spec, sort_keys=False))
+        res = CliRunner().invoke(cli.app, ["sweep", str(tmp_path / f"{integrator}.yaml"), "--out",
+                                           str(tmp_path / integrator)])
+        assert res.exit_code == 0, res.output
+        tables[integrator] = pq.read_table(tmp_path / integrator / "results.parquet").to_pydict()
+    rk4, euler = tables["RK4"], tables["Euler"]
+    assert len(rk4["verdict"]) == 32 and {"converged", "diverged"} <= set(rk4["verdict"])
+    assert euler["verdict"] == rk4["verdict"]
+    settled = [(a, b) for a, b in zip(rk4["settling_time_force"], euler["settling_time_force"]) if a is not None]
+    assert all(b is not None for _, b in settled)
+    gaps = np.array([abs(a - b) for a, b in settled])  # the lightly damped points differ most (kd 5: ~0.1 s)
+    assert np.median(gaps) < 0.005 and gaps.max() < 0.25, gaps
+    from twoarm_mj.sweep.runner import Sweep
+
+    assert {c.sim.integrator.value for c in Sweep(tmp_path / "Euler.yaml", tmp_path / "x").configs} == {"Euler"}
