@@ -25,7 +25,8 @@ from twoarm_mj.model.kinematics import initial_state
 from twoarm_mj.model.loading import load_config
 from twoarm_mj.model.scene import SceneIndex
 from twoarm_mj.sweep.engines import run_chunk
-from twoarm_mj.sweep.spec import expand_points, load_sweep, point_configs
+from twoarm_mj.sweep.points import expand_points, point_configs
+from twoarm_mj.sweep.spec import load_sweep
 
 HEAVY = ["scene.links=[{length: 1, mass: 20, inertia: 2}, {length: 1, mass: 20, inertia: 2}, "
          "{length: 0.5, mass: 10, inertia: 1}]", "scene.object.mass=5", "scene.object.inertia=0.4",

@@ -21,7 +21,8 @@ from twoarm_mj.model.config import Backend
 from twoarm_mj.model.loading import load_config
 from twoarm_mj import simulate, summarize
 from twoarm_mj.sweep.engines import run_chunk
-from twoarm_mj.sweep.spec import expand_points, load_sweep, point_configs
+from twoarm_mj.sweep.points import expand_points, point_configs
+from twoarm_mj.sweep.spec import load_sweep
 
 FILES = sorted((ROOT / "configs").glob("*.yaml")) + sorted((ROOT / "examples").glob("*.yaml"))
 SWEEPS = sorted((ROOT / "sweeps").glob("*.yaml"))

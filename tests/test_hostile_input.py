@@ -17,7 +17,8 @@ from typer.testing import CliRunner
 from twoarm_mj import cli
 from twoarm_mj.errors import MAX_LINE, MAX_PROBLEMS, ConfigError, short_repr
 from twoarm_mj.model.loading import MAX_ALIASES, MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, load_config, load_yaml
-from twoarm_mj.sweep.spec import MAX_POINTS, SweepSpec, expand_points, load_sweep, point_configs
+from twoarm_mj.sweep.points import expand_points, point_configs
+from twoarm_mj.sweep.spec import MAX_POINTS, SweepSpec, load_sweep
 
 runner = CliRunner()
 
@@ -253,8 +254,8 @@ def test_sweeps_that_would_make_too_many_points_are_refused(root):
     base = str(root / "configs/fig3_critical.yaml")
     with pytest.raises(ConfigError, match=rf"linspace needs \[start, stop, count\] with 1 <= count <= {MAX_POINTS:,}"):
         expand_points(SweepSpec(base=base, grid={"follower.kp": {"linspace": [1, 2, 1e9]}}))
-    with pytest.raises(ConfigError, match=rf"grid makes 1,000,000 points \(1000 x 1000\); at most {MAX_POINTS:,}"):
-        expand_points(SweepSpec(base=base, grid={"follower.kp": {"linspace": [1, 2, 1000]},
+    with pytest.raises(ConfigError, match=rf"grid makes 2,000,000 points \(2000 x 1000\); at most {MAX_POINTS:,}"):
+        expand_points(SweepSpec(base=base, grid={"follower.kp": {"linspace": [1, 2, 2000]},
                                                  "follower.kd": {"linspace": [1, 2, 1000]}}))
     with pytest.raises(ConfigError, match=rf"random.samples: got 1,000,000,000; at most {MAX_POINTS:,}"):
         expand_points(SweepSpec(base=base, random={"samples": 10**9, "axes": {"follower.kp": {"uniform": [1, 2]}}}))

@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 import twoarm_mj
 from conftest import ROOT
 from twoarm_mj import cli, load_config, read_run, simulate, write_run
-from twoarm_mj.loop.trace import COLUMNS, UNITS
+from twoarm_mj.loop.trace import COLUMNS
 
 runner = CliRunner()
 SHORT = ["sim.duration=0.2"]
@@ -109,7 +109,8 @@ def test_results_parquet_names_axes_for_sql_and_carries_units_and_provenance(tmp
 
 def test_axes_that_would_share_a_column_are_refused(tmp_path):
     from twoarm_mj.errors import ConfigError
-    from twoarm_mj.sweep.spec import SweepSpec, expand_points
+    from twoarm_mj.sweep.points import expand_points
+    from twoarm_mj.sweep.spec import SweepSpec
 
     spec = SweepSpec(base=str(ROOT / "configs/fig3_critical.yaml"),
                      grid={"task.object_goal.0": [1.7], "task.object_goal_0": [1.8]})

@@ -18,7 +18,8 @@ from twoarm_mj.model.loading import load_config
 from twoarm_mj.analysis.metrics import summarize
 from twoarm_mj.loop import simulate
 from twoarm_mj.sweep.engines import run_chunk
-from twoarm_mj.sweep.spec import SweepSpec, expand_points, point_configs
+from twoarm_mj.sweep.points import expand_points, point_configs
+from twoarm_mj.sweep.spec import SweepSpec
 
 runner = CliRunner()
 
@@ -204,4 +205,40 @@ def test_the_euler_preset_keeps_the_gain_sweeps_verdicts_and_settling_times(tmp_
     assert np.median(gaps) < 0.005 and gaps.max() < 0.25, gaps
     from twoarm_mj.sweep.runner import Sweep
 
-    assert {c.sim.integrator.value for c in Sweep(tmp_path / "Euler.yaml", tmp_path / "x").configs} == {"Euler"}
+    assert {c.sim.integrator.value for c in Sweep(tmp_path / "Euler.yaml", tmp_path / "x").configs(0)} == {"Euler"}
+
+
+def test_points_are_made_lazily_in_the_grid_order_and_a_sweep_holds_no_config_per_point(tmp_path, root):
+    import itertools
+    import tracemalloc
+
+    from twoarm_mj.sweep.points import Points
+    from twoarm_mj.sweep.runner import Sweep
+
+    spec = SweepSpec(base="x", grid={"follower.kp": [1, 2, 3], "scene.object.mass": [0.5, 0.6], "leader.kd": [7, 8]})
+    points = Points(spec)
+    assert [points[i] for i in range(len(points))] == \
+        [dict(zip(points.keys, combo)) for combo in itertools.product([1, 2, 3], [0.5, 0.6], [7, 8])]
+    sweep = tmp_path / "big.yaml"
+    sweep.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"),
+                                     "grid": {"follower.kp": {"linspace": [100, 2500, 128]},
+                                              "follower.kd": {"linspace": [5, 160, 128]}}, "chunk": 256}))
+    tracemalloc.start()
+    sw = Sweep(sweep, tmp_path / "o")  # 16 384 points, every one validated
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert len(sw.points) == 16384 and peak < 20 * 2**20, f"{peak / 2**20:.0f} MB"  # a Config each: ~400 MB
+    chunk = sw.configs(63)
+    assert len(chunk) == 256 and chunk[5] == load_config(root / "configs/fig3_critical.yaml", [
+        f"follower.kp={sw.points[63 * 256 + 5]['follower.kp']}", f"follower.kd={sw.points[63 * 256 + 5]['follower.kd']}"])
+
+
+def test_points_that_share_a_scene_share_its_compiled_model_and_others_do_not():
+    from twoarm_mj.loop.params import LoopParams
+
+    a, b = (LoopParams(load_config(None, [f"follower.kp={kp}"])) for kp in (400, 900))
+    c = LoopParams(load_config(None, ["scene.object.mass=0.7"]))
+    assert a.model is b.model and c.model is not a.model
+    assert c.model.body("object").mass[0] == pytest.approx(0.7) and a.model.body("object").mass[0] == pytest.approx(0.5)
+    own = LoopParams(load_config(None, ["follower.law=user_laws:MyDecoupled", "follower.params={kp: 900, kd: 60}"]))  # a law of your own: a model of its own
+    assert own.model is not a.model

@@ -65,6 +65,13 @@ def ball_radius(k: "GainConstants", lambda_2: float, q0_max: float) -> float:
     return k.lambda_3 * q0_max / (np.sqrt(2.0) * lam5) if lam5 > 0 else float("inf")
 
 
+def gain_extremes(C, G) -> tuple[float, float, float, float]:
+    """(lambda_c, lambda_mc, lambda_g, lambda_3) of diagonal gains: min and max of C, min of G,
+    max(2, lambda_mc) (the part of :func:`gain_constants` a sweep row carries, without P's eigenvalues)."""
+    lc, lmc, lg = float(min(C)), float(max(C)), float(min(G))
+    return lc, lmc, lg, max(2.0, lmc)
+
+
 def gain_constants(C, G) -> GainConstants:
     """Constants of Section 5 for diagonal gains.
 
@@ -72,8 +79,7 @@ def gain_constants(C, G) -> GainConstants:
         C: (6,) diag(K_db, K_df) [1/s].  G: (6,) diag(K_pb, K_pf) [1/s^2].
     """
     C, G = np.asarray(C, float), np.asarray(G, float)
-    lc, lmc, lg = float(C.min()), float(C.max()), float(G.min())
-    l3 = max(2.0, lmc)
+    lc, lmc, lg, l3 = gain_extremes(C, G)
     eig = np.linalg.eigvalsh(_p_matrix(C, G))
     return GainConstants(lc, lmc, lg, l3, float(threshold(C, G)), 0.5 * float(eig[0]), 0.5 * float(eig[-1]))
 

@@ -22,6 +22,7 @@ from typing import Iterator
 import mujoco
 import numpy as np
 
+from twoarm_mj.laws import builtin_laws
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.disturbance import disturbance_series
 from twoarm_mj.model.kinematics import initial_state, leader_ik
@@ -64,19 +65,19 @@ class LoopParams:
 
     def __init__(self, cfg: Config):
         self.cfg = cfg
-        self.model = build_model(cfg)
+        shared = builtin_laws(cfg)  # the compiled loop and the built-in laws never write into the model
+        self.model = build_model(cfg, shared=shared)
         self.index = ix = SceneIndex.of(self.model)
         self.period, self.substeps = cfg.sim.period, cfg.sim.substeps
         self.steps = max(1, int(round(cfg.sim.duration / self.period)))
-        self.q_start, self.q_init_a = initial_state(cfg)
-        self.q_goal = leader_ik(cfg.task.object_goal, cfg)
+        self.q_start, self.q_init_a, self.q_goal = (q.copy() for q in _poses(cfg))
         self.kpp = np.asarray(cfg.scene.gripper_stiffness, float)
         self.rest_phi = float(self.model.tendon_lengthspring[ix.tendon_phi][0])
         self.yaw_b = math.radians(cfg.scene.leader_base.yaw_deg)
         self.controller_model = None
         self.controller_kpp, self.controller_rest_phi = self.kpp, self.rest_phi
         if cfg.controller_model is not None:
-            self.controller_model = build_model(cfg.model_copy(update={"scene": cfg.controller_model}))
+            self.controller_model = build_model(cfg.model_copy(update={"scene": cfg.controller_model}), shared=shared)
             if SceneIndex.of(self.controller_model).key() != ix.key():
                 raise ValueError("the controllers' model must have the plant's layout (one MJCF, other values)")
             self.controller_kpp = np.asarray(cfg.controller_model.gripper_stiffness, float)
@@ -116,3 +117,18 @@ class LoopParams:
             noise = None if rng is None else rng.standard_normal((len(times), 3)) * self.sigma
             yield Window(k0, times, q, qd, qdd, disturbance_series(cfg.disturbance, "leader", times),
                          disturbance_series(cfg.disturbance, "follower", times), noise)
+
+
+_POSES: dict[str, tuple] = {}
+
+
+def _poses(cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q_start, q_init_a, q_goal): the inverse kinematics of the run's start and goal, once per
+    distinct scene and task (a sweep over gains shares them)."""
+    key = cfg.scene.model_dump_json() + cfg.task.model_dump_json()
+    if key not in _POSES:
+        if len(_POSES) > 4096:
+            _POSES.clear()
+        q_start, q_init_a = initial_state(cfg)
+        _POSES[key] = (q_start, q_init_a, leader_ik(cfg.task.object_goal, cfg))
+    return _POSES[key]

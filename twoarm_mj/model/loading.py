@@ -15,9 +15,9 @@ Example::
 
 from __future__ import annotations
 
-import difflib
+import functools
+import json
 import math
-import typing
 from pathlib import Path
 from typing import Any
 
@@ -26,12 +26,13 @@ from pydantic import BaseModel, ValidationError
 
 from twoarm_mj.errors import ConfigError, short_repr as _short
 from twoarm_mj.laws import check_laws
-from twoarm_mj.model.config import Config, DisturbanceConfig
+from twoarm_mj.model.config import Config
 from twoarm_mj.model.kinematics import check_reachable
+from twoarm_mj.model.messages import describe as _describe
 from twoarm_mj.model.yaml_input import (MAX_ALIASES, MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, load_yaml,
                                         read_yaml_file, yaml_reason as _yaml_reason)
 
-__all__ = ["load_config", "apply_overrides", "config_reference", "load_yaml", "read_yaml_file",
+__all__ = ["load_config", "resolve", "validate", "set_key", "apply_overrides", "config_reference", "load_yaml", "read_yaml_file",
            "MAX_FILE_BYTES", "MAX_NODES", "MAX_ALIASES", "MAX_DEPTH"]
 
 
@@ -53,27 +54,33 @@ def apply_overrides(data: dict, sets: list[str]) -> dict:
         except yaml.YAMLError as exc:
             problems.append(f"--set {key}: value {_short(raw)} is not valid YAML ({_yaml_reason(exc)})")
             continue
-        node, parts = data, key.split(".")
-        for depth, part in enumerate(parts):
-            last = depth == len(parts) - 1
-            if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    problems.append(f"--set {key}: '{part}' is not an index of a list of {len(node)}")
-                    break
-                part = int(part)
-            if last:
-                node[part] = value
-                break
-            child = node[part] if isinstance(node, list) else node.get(part)
-            if child is None:  # a missing or null section (controller_model: null) starts empty
-                child = node[part] = {}
-            if not isinstance(child, (dict, list)):
-                problems.append(f"--set {key}: '{'.'.join(parts[:depth + 1])}' is a value, not a section")
-                break
-            node = child
+        problem = set_key(data, key, value)
+        if problem is not None:
+            problems.append(problem)
     if problems:
         raise ConfigError(problems)
     return data
+
+
+def set_key(data: dict, key: str, value: Any) -> str | None:
+    """Set the dotted ``key`` of a nested dict to ``value``; what is wrong with the key, or None."""
+    node, parts = data, key.split(".")
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                return f"--set {key}: '{part}' is not an index of a list of {len(node)}"
+            part = int(part)
+        if last:
+            node[part] = value
+            return None
+        child = node[part] if isinstance(node, list) else node.get(part)
+        if child is None:  # a missing or null section (controller_model: null) starts empty
+            child = node[part] = {}
+        if not isinstance(child, (dict, list)):
+            return f"--set {key}: '{'.'.join(parts[:depth + 1])}' is a value, not a section"
+        node = child
+    return None
 
 
 def load_config(path: str | Path | None = None, sets: list[str] = ()) -> Config:
@@ -83,15 +90,25 @@ def load_config(path: str | Path | None = None, sets: list[str] = ()) -> Config:
         path: YAML file; ``None`` starts from the defaults (the paper's Fig. 3 scenario).
         sets: ``--set`` strings applied after the file, in order.
     """
+    return validate(resolve(path, sets))
+
+
+def resolve(path: str | Path | None = None, sets: list[str] = ()) -> dict:
+    """The defaults, the file and the overrides merged into one plain dict, not yet validated
+    (a sweep resolves its base once, then each point is this dict plus its axis values)."""
     data: Any = {}
     if path is not None:
         path = Path(path)
         data = read_yaml_file(path, "config") or {}
         if not isinstance(data, dict):
             raise ConfigError([f"config: '{path}' must hold a mapping of sections, got {type(data).__name__}"])
-    base = Config().model_dump(mode="json")
-    merged = _merge(base, data)
+    merged = _merge(_defaults(), data)
     apply_overrides(merged, list(sets))
+    return merged
+
+
+def validate(merged: dict) -> Config:
+    """A resolved dict (see :func:`resolve`) as a checked Config; ConfigError on bad input."""
     model = merged.get("controller_model")
     if isinstance(model, dict) and isinstance(merged.get("scene"), dict):
         # controller_model gives only what the controllers get wrong: the rest is the scene
@@ -100,9 +117,40 @@ def load_config(path: str | Path | None = None, sets: list[str] = ()) -> Config:
         cfg = Config.model_validate(merged)
     except ValidationError as exc:
         raise ConfigError(_describe(exc)) from None
-    check_reachable(cfg)
-    check_laws(cfg)
+    _checked(cfg.scene.model_dump_json() + cfg.task.model_dump_json(), check_reachable, cfg)
+    if ":" in cfg.leader.law or ":" in cfg.follower.law:
+        check_laws(cfg)  # a law of your own: its module may have been edited since (a notebook)
+    else:
+        _checked(json.dumps([cfg.leader.law, cfg.leader.params, cfg.follower.law, cfg.follower.params,
+                             cfg.sim.backend.value], sort_keys=True, default=str), check_laws, cfg)
     return cfg
+
+
+@functools.lru_cache(maxsize=1)
+def _defaults_json() -> str:
+    return Config().model_dump_json()
+
+
+def _defaults() -> dict:
+    return json.loads(_defaults_json())
+
+
+_CHECKED: dict[tuple, list[str] | None] = {}  # (check, what it reads) -> its problems: a sweep's points share them
+
+
+def _checked(key: str, check, cfg: Config) -> None:
+    """Run a check that reads only the parts of ``cfg`` in ``key``, once per distinct key."""
+    k = (check.__name__, key)
+    if k not in _CHECKED:
+        if len(_CHECKED) > 4096:
+            _CHECKED.clear()
+        try:
+            check(cfg)
+            _CHECKED[k] = None
+        except ConfigError as exc:
+            _CHECKED[k] = exc.problems
+    if _CHECKED[k] is not None:
+        raise ConfigError(list(_CHECKED[k]))
 
 
 def _merge(base: Any, over: Any) -> Any:
@@ -113,109 +161,6 @@ def _merge(base: Any, over: Any) -> Any:
             out[k] = _merge(base[k], v) if k in base else v
         return out
     return over
-
-
-def _describe(exc: ValidationError) -> list[str]:
-    """One line per problem: field, value got, what is allowed (per-item errors merged)."""
-    lines: list[str] = []
-    for err in exc.errors():
-        raw = [str(p) for p in err["loc"]]
-        # pydantic puts a union member's tag in the path: disturbance.leader.0.decay.tau
-        loc = [p for i, p in enumerate(raw) if not (i and raw[i - 1].isdigit() and p in _TAGS)]
-        if err["type"] == "extra_forbidden":
-            allowed = _keys_at(raw[:-1])
-            hint = _suggest(loc[-1], allowed)
-            lines.append(f"{'.'.join(loc)}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
-                         + f"; allowed here: {', '.join(allowed)}")
-            continue
-        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
-            got = err["input"].get("kind") if isinstance(err["input"], dict) else None
-            lines.append(f"{'.'.join(loc)}.kind: " + (f"got {_short(got)}; " if got is not None else "missing; ")
-                         + f"must be one of {', '.join(sorted(_TAGS))}")
-            continue
-        if loc and loc[-1].isdigit() and err["type"] != "model_type":
-            loc = loc[:-1]  # an item of a vector: name the vector
-        field = ".".join(loc) or "config"
-        msg = err["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
-        if err["type"] == "missing":
-            msg = "missing, and required"
-        if err["type"] in ("tuple_type", "list_type"):
-            n, scalar = _length_at(loc)
-            msg = (f"must be {'a number (the same on all three) or ' if scalar else ''}a list of "
-                   f"{_NUMBERS.get(n, n)} numbers") if n else "must be a list"
-        if err["type"] in ("float_parsing", "float_type", "int_parsing", "int_type"):
-            msg = "must be a number"
-        if err["type"] in ("model_type", "dict_type"):
-            keys = _keys_at([p for p in loc if not p.isdigit()])
-            msg = f"must be a mapping with keys {', '.join(keys)}" if keys else msg
-        value = err.get("input")
-        got = "" if isinstance(value, dict) else f"got {_short(value)}; "
-        line = f"{field}: {got}{msg}"
-        if line not in lines:
-            lines.append(line)
-    return lines
-
-
-def _models_in(annotation: Any) -> list[type[BaseModel]]:
-    """The config models an annotation can hold: unwraps Annotated, tuples and unions."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
-    return [m for arg in typing.get_args(annotation) for m in _models_in(arg)]
-
-
-def _keys_at(loc: list[str]) -> list[str]:
-    """The keys allowed at a location; a union member is picked by its ``kind`` tag in loc."""
-    models: list[type[BaseModel]] = [Config]
-    for part in loc:
-        tagged = [m for m in models if _tag(m) == part]
-        if part.isdigit() or tagged:
-            models = tagged or models
-            continue
-        fields = [m.model_fields[part] for m in models if part in m.model_fields]
-        if not fields:
-            return []
-        models = _models_in(fields[0].annotation)
-    return list(models[0].model_fields) if len(models) == 1 else []
-
-
-_NUMBERS = {2: "two", 3: "three", 4: "four"}
-
-
-def _suggest(word: str, allowed: list[str]) -> list[str]:
-    """The allowed key the user probably meant: one the word starts with or that starts with it
-    (``simulation`` -> ``sim``), else the closest spelling."""
-    lowered = word.lower()
-    prefix = [a for a in allowed if min(len(a), len(lowered)) >= 3 and (lowered.startswith(a) or a.startswith(lowered))]
-    return prefix[:1] or difflib.get_close_matches(word, allowed, n=1)
-
-
-def _length_at(loc: list[str]) -> tuple[int | None, bool]:
-    """(How many items the fixed-length list field at ``loc`` holds, or None; whether it takes one
-    number for all of them)."""
-    if not loc:
-        return None, False
-    models: list[type[BaseModel]] = [Config]
-    for part in loc[:-1]:
-        if part.isdigit():
-            continue
-        fields = [m.model_fields[part] for m in models if part in m.model_fields]
-        if not fields:
-            return None, False
-        models = _models_in(fields[0].annotation) or models
-    fields = [m.model_fields[loc[-1]] for m in models if loc[-1] in m.model_fields]
-    args = typing.get_args(fields[0].annotation) if fields else ()
-    scalar = bool(fields) and any(getattr(getattr(v, "func", None), "__name__", "") == "_broadcast3"
-                                  for v in fields[0].metadata)
-    return (len(args) if args and Ellipsis not in args else None), scalar
-
-
-def _tag(model: type[BaseModel]) -> str | None:
-    field = model.model_fields.get("kind")
-    args = typing.get_args(field.annotation) if field is not None else ()
-    return args[0] if len(args) == 1 else None
-
-
-_TAGS = frozenset(t for m in _models_in(DisturbanceConfig.model_fields["leader"].annotation) if (t := _tag(m)))
 
 
 def yaml_value(value: Any) -> str:

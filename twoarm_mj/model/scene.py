@@ -20,6 +20,7 @@ Choices the paper leaves open (documented in the MJCF header and the README):
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -90,12 +91,29 @@ def build_spec(cfg: Config) -> mujoco.MjSpec:
     return spec
 
 
-def build_model(cfg: Config) -> mujoco.MjModel:
-    """Compile the config's scene; a scene MuJoCo refuses is bad input (ConfigError)."""
+def build_model(cfg: Config, *, shared: bool = False) -> mujoco.MjModel:
+    """Compile the config's scene; a scene MuJoCo refuses is bad input (ConfigError).
+
+    With ``shared``, a model compiled before for the same scene, timestep and integrator is
+    returned as it is (about 2 ms saved per sweep point that differs only in gains, disturbances
+    or sensing): for callers that never write into it, as the compiled loop does not.
+    """
+    key = cfg.scene.model_dump_json() + f"|{cfg.sim.timestep!r}|{cfg.sim.integrator.value}"
+    if shared and key in _MODELS:
+        _MODELS.move_to_end(key)
+        return _MODELS[key]
     try:
-        return build_spec(cfg).compile()
+        model = build_spec(cfg).compile()
     except ValueError as exc:  # e.g. "mass and inertia of moving bodies must be larger than mjMINVAL"
         raise ConfigError([f"scene: MuJoCo cannot compile this scene: {str(exc).strip().splitlines()[0]}"]) from None
+    if shared:
+        _MODELS[key] = model
+        while len(_MODELS) > 16:
+            _MODELS.popitem(last=False)
+    return model
+
+
+_MODELS: "collections.OrderedDict[str, mujoco.MjModel]" = collections.OrderedDict()  # shared models, LRU
 
 
 @dataclass(frozen=True)

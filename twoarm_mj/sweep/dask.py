@@ -14,6 +14,7 @@ workers it lost named; the chunks finished until then are on disk and ``--resume
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 
@@ -58,14 +59,23 @@ class DaskEngine:
     def _workers(self) -> set[str]:
         return set(self.client.scheduler_info(n_workers=-1).get("workers", {}))
 
-    def __call__(self, payload: list[list[dict]], trace_every: int = 0, certificates: bool = True):
-        """(slot, result) of each chunk as it finishes."""
+    def __call__(self, payload, trace_every: int = 0, certificates: bool = True):
+        """(slot, result) of each chunk of ``payload`` (an iterable of config lists, taken as the
+        cluster has room) as it finishes."""
         from dask.distributed import wait
 
-        futures = {self.client.submit(run_chunk, chunk, self.nthread, trace_every, os.getcwd(), certificates,
-                                      pure=False): slot
-                   for slot, chunk in enumerate(payload)}
+        chunks = enumerate(payload)
+        futures: dict = {}
         self._seen, self._alone_since = self._workers(), None
+
+        def submit() -> None:  # keep the cluster busy, but hold only a few chunks in the client
+            window = max(4, 2 * max(1, len(self._seen)))
+            for slot, chunk in itertools.islice(chunks, max(0, window - len(futures))):
+                futures[self.client.submit(run_chunk, chunk, self.nthread, trace_every, os.getcwd(), certificates,
+                                           pure=False)] = slot
+
+        total, finished = len(payload), 0
+        submit()
         try:
             while futures:
                 try:
@@ -73,9 +83,11 @@ class DaskEngine:
                 except TimeoutError:  # nothing finished in this poll
                     done = set()
                 for future in done:
-                    result = self._result(future, futures[future], len(futures))
+                    result = self._result(future, futures[future], total - finished)
                     yield futures.pop(future), result
-                self._check_workers(len(futures))
+                    finished += 1
+                self._check_workers(total - finished)
+                submit()
         finally:
             for future in futures:
                 future.cancel()

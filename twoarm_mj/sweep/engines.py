@@ -18,17 +18,20 @@ file leaves the certificates out (they cost about 0.3 s a point).
 
 from __future__ import annotations
 
+import collections
+import dataclasses
 import multiprocessing
 import os
 import signal
 import sys
 import time
+from typing import Iterable
 
 import numpy as np
 
 from twoarm_mj.analysis.certificates import Certificates, certify
 from twoarm_mj.analysis.evaluate import evaluate
-from twoarm_mj.analysis.lyapunov import gain_constants
+from twoarm_mj.analysis.lyapunov import gain_extremes
 from twoarm_mj.analysis.metrics import POSITION_BAND, Summary, force_band, summarize_streamed
 from twoarm_mj.analysis.stability import forms, report
 from twoarm_mj.loop import backend_for, simulate
@@ -69,11 +72,10 @@ RESULT_UNITS = {  # the unit of each results.parquet column (``1``: a pure numbe
 def row_of(cfg: Config, summary: Summary, stability: dict | None) -> dict:
     """A sweep row: the summary without its nested parts, the gains-only constants, and the
     certificates' verdicts (None where not computed)."""
-    row = summary.to_dict()
-    for key in ("stability", "model_mismatch"):
-        row.pop(key, None)
-    k = gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp])
-    row.update(lambda_c=k.lambda_c, lambda_mc=k.lambda_mc, lambda_g=k.lambda_g, lambda_3=k.lambda_3)
+    row = {f.name: getattr(summary, f.name) for f in dataclasses.fields(summary)
+           if f.name not in ("stability", "model_mismatch")}
+    lc, lmc, lg, l3 = gain_extremes([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp])
+    row.update(lambda_c=lc, lambda_mc=lmc, lambda_g=lg, lambda_3=l3)
     for column, section, key in ROW_FIELDS:
         value = ((stability or {}).get(section) or {}).get(key)
         row[column] = None if isinstance(value, float) and not np.isfinite(value) else value
@@ -109,9 +111,9 @@ def _run_native(configs: list[Config], nthread: int, trace_every: int,
     return rows, traces
 
 
-def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0, search_path: str | None = None,
+def run_chunk(config_dicts: list[Config | dict], nthread: int = 0, trace_every: int = 0, search_path: str | None = None,
               certificates: bool = True, certs: list | None = None) -> tuple[list[dict], dict | None]:
-    """Run one chunk of points (configs as plain dicts).
+    """Run one chunk of points (Configs, or configs as plain dicts).
 
     Args:
         nthread: threads of the compiled batch (0: all CPUs).
@@ -125,7 +127,7 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0, 
     """
     if search_path and search_path not in sys.path:
         sys.path.insert(0, search_path)
-    configs = [Config.model_validate(d) for d in config_dicts]
+    configs = [d if isinstance(d, Config) else Config.model_validate(d) for d in config_dicts]
     compiled = [i for i, c in enumerate(configs) if backend_for(c) == "native"]
     rows: list[dict | None] = [None] * len(configs)
     traces: list[dict] = []
@@ -152,8 +154,8 @@ def run_chunk(config_dicts: list[dict], nthread: int = 0, trace_every: int = 0, 
     return rows, trace  # type: ignore[return-value]
 
 
-def _compiled(chunk: list[dict]) -> bool:
-    return all(backend_for(Config.model_validate(d)) == "native" for d in chunk)
+def _compiled(chunk: list[Config]) -> bool:
+    return all(backend_for(c) == "native" for c in chunk)
 
 
 def _ignore_sigint() -> None:  # workers: Ctrl-C is the client's to handle
@@ -169,7 +171,7 @@ def _certify_task(args):
     config, search_path = args
     if search_path and search_path not in sys.path:
         sys.path.insert(0, search_path)
-    return certify(Config.model_validate(config))
+    return certify(config)
 
 
 class LocalEngine:
@@ -185,23 +187,26 @@ class LocalEngine:
     def __exit__(self, *exc) -> None:
         pass
 
-    def __call__(self, payload: list[list[dict]], trace_every: int = 0, certificates: bool = True):
-        """(slot, result) of each chunk as it finishes."""
+    def __call__(self, payload: Iterable[list[Config]], trace_every: int = 0, certificates: bool = True):
+        """(slot, result) of each chunk as it finishes; ``payload`` is taken a chunk at a time, and
+        at most two chunks per worker process are waiting or running at once."""
         cwd = os.getcwd()
-        reference = [(slot, chunk, trace_every, cwd, certificates) for slot, chunk in enumerate(payload)
-                     if not _compiled(chunk)]
-        compiled = [slot for slot, chunk in enumerate(payload) if _compiled(chunk)]
-        pool = None
+        pool, waiting = None, collections.deque()
+        window = 2 * (self.workers or os.cpu_count() or 1)
         try:
-            if reference or (compiled and certificates):
-                ctx = multiprocessing.get_context("forkserver" if sys.platform == "linux" else "spawn")
-                pool = ctx.Pool(self.workers or os.cpu_count() or 1, initializer=_ignore_sigint)
-            pending = pool.imap_unordered(_pool_task, reference) if reference else iter(())
-            for slot in compiled:  # the batch here; the certificates in the pool, before it
-                certs = pool.map(_certify_task, [(c, cwd) for c in payload[slot]]) if certificates else None
-                yield slot, run_chunk(payload[slot], self.nthread, trace_every, certificates=certificates,
-                                      certs=certs)
-            yield from pending
+            for slot, chunk in enumerate(payload):
+                if pool is None and (certificates or not _compiled(chunk)):
+                    ctx = multiprocessing.get_context("forkserver" if sys.platform == "linux" else "spawn")
+                    pool = ctx.Pool(self.workers or os.cpu_count() or 1, initializer=_ignore_sigint)
+                if _compiled(chunk):  # the batch here; the certificates in the pool, before it
+                    certs = pool.map(_certify_task, [(c, cwd) for c in chunk]) if certificates else None
+                    yield slot, run_chunk(chunk, self.nthread, trace_every, certificates=certificates, certs=certs)
+                else:
+                    waiting.append(pool.apply_async(_pool_task, ((slot, chunk, trace_every, cwd, certificates),)))
+                while waiting and (len(waiting) >= window or waiting[0].ready()):
+                    yield waiting.popleft().get()
+            while waiting:
+                yield waiting.popleft().get()
         finally:
             if pool is not None:
                 pool.terminate()

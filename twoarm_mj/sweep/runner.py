@@ -23,10 +23,12 @@ from twoarm_mj.errors import ConfigError
 from twoarm_mj.io.ownership import check_replaceable, read_marker, write_marker
 from twoarm_mj.io.provenance import code_version, parquet_metadata, run_provenance
 from twoarm_mj.io.safety import check_writable_target
-from twoarm_mj.model.loading import load_config, load_yaml
+from twoarm_mj.model.config import Config
+from twoarm_mj.model.loading import load_yaml
 from twoarm_mj.model.scene import MJCF_PATH
 from twoarm_mj.sweep.engines import RESULT_UNITS
-from twoarm_mj.sweep.spec import axis_column, axis_unit, expand_points, load_sweep, point_configs
+from twoarm_mj.sweep.points import PointConfigs, Points, check_points
+from twoarm_mj.sweep.spec import axis_column, axis_unit, load_sweep
 
 __all__ = ["Sweep", "SWEEP_FILES"]
 
@@ -68,17 +70,32 @@ def _differences(old: dict | None, new: dict, finished: list[int], chunks: list[
     return out
 
 
+class _Lazy:
+    """``n`` chunks' configs, made as they are iterated: a sweep's memory is O(chunk)."""
+
+    def __init__(self, n: int, make: Callable[[], Iterable]):
+        self.n, self.make = n, make
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        return iter(self.make())
+
+
 class Sweep:
     """A sweep file resolved into its points and its output folder."""
 
     def __init__(self, path: str | Path, out: str | Path):
         self.path = Path(path)
         self.spec = load_sweep(self.path)
-        self.keys, self.points = expand_points(self.spec)
-        self.configs = point_configs(self.spec, self.path.parent, self.points)
+        self.points = Points(self.spec)
+        self.keys = self.points.keys
+        self.make = PointConfigs(self.spec, self.path.parent)
         self.out = Path(out)
-        self.chunks = [list(range(i, min(i + self.spec.chunk, len(self.points))))
+        self.chunks = [range(i, min(i + self.spec.chunk, len(self.points)))
                        for i in range(0, len(self.points), self.spec.chunk)]
+        self._prints = check_points(self.points, self.make, self.chunks)  # every point, before anything is written
 
     def _chunk_file(self, c: int) -> Path:
         return self.out / "chunks" / f"chunk-{c:05d}.parquet"
@@ -127,15 +144,12 @@ class Sweep:
     def fingerprint(self) -> dict:
         """What decides the results: the code, the scene's MJCF, the base config, and a hash of
         every point's fully resolved config, chunk by chunk."""
-        chunks = []
-        for ids in self.chunks:
-            h = hashlib.sha256()
-            for i in ids:
-                h.update(self.configs[i].model_dump_json().encode())
-            chunks.append(h.hexdigest()[:16])
-        base = load_config((self.path.parent / self.spec.base).resolve(), list(self.spec.set))
         return {"code": code_version(), "mjcf": hashlib.sha256(MJCF_PATH.read_bytes()).hexdigest()[:16],
-                "base": base.model_dump(mode="json"), "chunks": chunks}
+                "base": self.make.base.model_dump(mode="json"), "chunks": list(self._prints)}
+
+    def configs(self, c: int) -> list[Config]:
+        """The configs of chunk ``c``'s points (made now: a sweep never holds more than a chunk's)."""
+        return [self.make(self.points[i]) for i in self.chunks[c]]
 
     def _resolved(self) -> dict:
         return {"sweep": self.spec.model_dump(mode="json"), "points": len(self.points), "axes": self.keys}
@@ -158,8 +172,9 @@ class Sweep:
     def _table(self, ids: list[int], rows: list[dict]) -> pa.Table:
         """One chunk's rows with a fixed schema, so every chunk concatenates with the others."""
         arrays, fields = [pa.array(ids, pa.int64())], [pa.field("point", pa.int64(), metadata={"unit": "1"})]
+        points = [self.points[i] for i in ids]
         for key in self.keys:
-            values = [self.points[i][key] for i in ids]
+            values = [p[key] for p in points]
             meta = {"key": key, "unit": axis_unit(key) or ""}
             if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
                 arrays.append(pa.array([float(v) for v in values], pa.float64()))
@@ -179,7 +194,7 @@ class Sweep:
         """Run the pending chunks with ``engine``, each written as it finishes, and gather
         results.parquet; None if ``stop_requested`` said to stop first (finished chunks stay)."""
         pending = self.pending()
-        payload = [[self.configs[i].model_dump(mode="json") for i in self.chunks[c]] for c in pending]
+        payload = _Lazy(len(pending), lambda: (self.configs(c) for c in pending))  # made as the engine takes them
         results = engine(payload, self.spec.trace_every, self.spec.certificates)
         try:
             for slot, (rows, trace) in results:
@@ -193,13 +208,20 @@ class Sweep:
         return self.gather()
 
     def gather(self) -> pa.Table:
-        tables = [pq.read_table(self._chunk_file(c)) for c in range(len(self.chunks))]
-        table = pa.concat_tables(tables).sort_by("point")
-        base = load_config((self.path.parent / self.spec.base).resolve(), list(self.spec.set))
-        prov = run_provenance(base.model_dump_json(), None, sweep_sha256=hashlib.sha256(
+        """Write results.parquet from the chunk files, one at a time (they are in point order),
+        and return it."""
+        prov = run_provenance(self.make.base.model_dump_json(), None, sweep_sha256=hashlib.sha256(
             json.dumps(self._resolved(), sort_keys=True).encode()).hexdigest()[:16], points=len(self.points))
-        table = table.replace_schema_metadata(parquet_metadata(prov))  # "config_sha256": the base config's
         tmp = self.out / ".results.parquet.tmp"
-        pq.write_table(table, tmp)
+        writer = None
+        try:
+            for c in range(len(self.chunks)):
+                table = pq.read_table(self._chunk_file(c))
+                if writer is None:  # "config_sha256": the base config's
+                    writer = pq.ParquetWriter(tmp, table.schema.with_metadata(parquet_metadata(prov)))
+                writer.write_table(table)
+        finally:
+            if writer is not None:
+                writer.close()
         tmp.replace(self.out / "results.parquet")
-        return table
+        return pq.read_table(self.out / "results.parquet")

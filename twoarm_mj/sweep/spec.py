@@ -23,23 +23,19 @@ alias and duplicate-key checks), and a sweep may have at most ``MAX_POINTS`` poi
 from __future__ import annotations
 
 import functools
-import itertools
-import json
-import math
 import re
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from twoarm_mj.errors import ConfigError, short_repr
-from twoarm_mj.model.config import Config, Integrator
-from twoarm_mj.model.loading import config_reference, load_config, read_yaml_file
+from twoarm_mj.model.config import Integrator
+from twoarm_mj.model.loading import config_reference, read_yaml_file
 
-__all__ = ["axis_column", "axis_unit", "SweepSpec", "RandomSpec", "load_sweep", "expand_points", "point_configs", "MAX_POINTS"]
+__all__ = ["axis_column", "axis_unit", "check_columns", "SweepSpec", "RandomSpec", "load_sweep", "MAX_POINTS"]
 
-MAX_POINTS = 100_000  # about half an hour at the local engine's 49 points/s; each keeps a Config
+MAX_POINTS = 1_000_000  # points are made lazily (sweep/points.py): checking a million takes about 90 s
 
 
 class _Strict(BaseModel):
@@ -85,25 +81,6 @@ class SweepSpec(_Strict):
         return grid
 
 
-def _axis_values(key: str, spec: Any) -> list:
-    if isinstance(spec, list):
-        if not spec:
-            raise ConfigError([f"grid.{key}: no values"])
-        return spec
-    if isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("linspace", "logspace"):
-        kind, args = next(iter(spec.items()))
-        numbers = isinstance(args, list) and len(args) == 3 and all(isinstance(a, (int, float)) for a in args)
-        if not (numbers and float(args[2]).is_integer() and 1 <= args[2] <= MAX_POINTS):
-            raise ConfigError([f"grid.{key}: {kind} needs [start, stop, count] with 1 <= count <= "
-                               f"{MAX_POINTS:,}, got {short_repr(args)}"])
-        fn = np.linspace if kind == "linspace" else np.geomspace
-        try:
-            return [float(f"{v:.12g}") for v in fn(args[0], args[1], int(args[2]))]  # no 0.39999999999999997
-        except ValueError as exc:  # geomspace through zero
-            raise ConfigError([f"grid.{key}: {kind} {short_repr(args)}: {exc}"]) from None
-    raise ConfigError([f"grid.{key}: got {short_repr(spec)}; give a list of values or {{linspace: [a, b, n]}}"])
-
-
 def axis_column(key: str) -> str:
     """The results.parquet column of an axis: its key with ``_`` for ``.`` (``follower.kp`` ->
     ``follower_kp``), a name SQL takes unquoted; the key itself is the field's ``key`` metadata."""
@@ -138,46 +115,12 @@ def _units() -> dict[str, str]:
     return out
 
 
-def _check_columns(keys: list[str]) -> None:
+def check_columns(keys: list[str]) -> None:
     columns = [axis_column(k) for k in keys]
     clash = sorted({c for c in columns if columns.count(c) > 1})
     if clash:
         raise ConfigError([f"sweep: axes {[k for k in keys if axis_column(k) in clash]} make the same results "
                            f"column {clash[0]!r}"])
-
-
-def expand_points(spec: SweepSpec) -> tuple[list[str], list[dict[str, Any]]]:
-    """The axis keys and one {key: value} per point, in a fixed order."""
-    if (spec.grid is None) == (spec.random is None):
-        raise ConfigError(["sweep: give exactly one of grid or random"])
-    if spec.grid is not None:
-        keys = list(spec.grid)
-        _check_columns(keys)
-        values = [_axis_values(k, spec.grid[k]) for k in keys]
-        if (n := math.prod(len(v) for v in values)) > MAX_POINTS:
-            raise ConfigError([f"sweep: grid makes {n:,} points ({' x '.join(str(len(v)) for v in values)}); "
-                               f"at most {MAX_POINTS:,} are allowed"])
-        return keys, [dict(zip(keys, combo)) for combo in itertools.product(*values)]
-    r = spec.random
-    if r.samples > MAX_POINTS:
-        raise ConfigError([f"random.samples: got {r.samples:,}; at most {MAX_POINTS:,} are allowed"])
-    rng = np.random.default_rng(r.seed)
-    keys = list(r.axes)
-    _check_columns(keys)
-    columns = {}
-    for key in keys:
-        kind, args = next(iter(r.axes[key].items()))
-        if kind == "uniform":
-            columns[key] = rng.uniform(args[0], args[1], r.samples)
-        elif kind == "loguniform":
-            columns[key] = np.exp(rng.uniform(np.log(args[0]), np.log(args[1]), r.samples))
-        else:
-            columns[key] = np.asarray(args, dtype=object)[rng.integers(0, len(args), r.samples)]
-    return keys, [{k: _plain(columns[k][i]) for k in keys} for i in range(r.samples)]
-
-
-def _plain(value):
-    return value.item() if isinstance(value, np.generic) else value
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -202,38 +145,3 @@ def _describe_sweep(exc: ValidationError) -> list[str]:
         lines.append(f"{loc}: {msg}")
     return lines
 
-
-def point_configs(spec: SweepSpec, sweep_dir: Path, points: list[dict]) -> list[Config]:
-    """Validated configs of every point; bad values are reported with the point's index."""
-    base = (sweep_dir / spec.base).resolve()
-    configs, problems, failed = [], {}, 0
-    for i, params in enumerate(points):
-        preset = [f"sim.integrator={spec.integrator.value}"] if spec.integrator is not None else []
-        sets = [*spec.set, *preset, *(f"{k}={json.dumps(v, default=str)}" for k, v in params.items())]
-        try:
-            configs.append(load_config(base, sets))
-        except ConfigError as exc:
-            failed += 1
-            for line in exc.problems:  # one problem, whatever its value: "key: got X; rule" -> "key: rule"
-                problems.setdefault(_GOT.sub("", line), []).append((i, params, line))
-            if failed >= MAX_FAILED:
-                break
-    if problems:
-        raise ConfigError([_one_line(where, failed >= MAX_FAILED) for where in problems.values()])
-    return configs
-
-
-MAX_FAILED = 1000  # points a bad sweep is checked at before it is reported
-_GOT = re.compile(r"got .*?; ")
-
-
-def _one_line(where: list, stopped: bool) -> str:
-    """A problem of a sweep in one line: the first point that has it, and how many more do."""
-    i, params, line = where[0]
-    more = len(where) - 1
-    tail = f"; the same at {more}{'+' if stopped else ''} more point{'s' if more > 1 else ''}" if more else ""
-    return f"point {i} ({short_repr(params, 120)}): {line}{tail}"
-
-
-# --------------------------------------------------------------------------------------------
-# Running

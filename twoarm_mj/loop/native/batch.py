@@ -1,6 +1,7 @@
 """Many runs on the compiled loop: one ``mjBatch`` of MuJoCo's C API, one loop.c run per point.
 
-The batch (``mjb_makeBatch`` with ``mjb_setModels``: each point on its own compiled model) runs
+The batch (``mjb_makeBatch`` with ``mjb_setModels``: each point on its model, one compiled
+model for the points that share a scene, :func:`~twoarm_mj.model.scene.build_model`) runs
 loop.c's ``run_chunk`` on every simulation through ``mjb_apply``, on MuJoCo's thread pool: the
 state row is loaded into a thread's mjData, the point's control steps run to the end of the
 window (or to its divergence) with its aggregates updated in place, and the row is saved. The
