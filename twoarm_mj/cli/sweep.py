@@ -61,7 +61,8 @@ def sweep(
         with Interrupts(say, "stopping after the chunks under way; the finished ones are kept") as interrupts, \
                 locked(target), runner:  # connected (or refused) before the folder is made
             sw.prepare(resume=resume, force=force)
-            todo = sum(len(sw.chunks[c]) for c in sw.pending())
+            before = sw.simulated()
+            todo = len(sw.points) - before  # a refinement runs a part of it
             t0 = time.perf_counter()
             bar = Progress(TextColumn("sweep"), BarColumn(), TextColumn("{task.completed}/{task.total} points"),
                            TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), console=err, transient=True)
@@ -76,16 +77,19 @@ def sweep(
             except KeyboardInterrupt:
                 table = None
             if table is None:
-                left = sum(len(sw.chunks[c]) for c in sw.pending())
-                typer.echo(f"interrupted: {len(sw.points) - left} of {len(sw.points)} points kept in {target}; "
+                typer.echo(f"interrupted: {sw.simulated()} of {len(sw.points)} points kept in {target}; "
                            f"`twoarm-mj sweep {sweep_arg} --out {target} --resume` continues", err=True)
                 raise typer.Exit(130)
             wall = time.perf_counter() - t0
             write_map(table, sw.keys, target / "map.png")
         verdicts = table.column("verdict").to_pylist()
-        rate = f"{todo / wall:.1f} points/s" if todo else "nothing left to run"
+        ran = sw.simulated() - before
+        rate = f"{ran / wall:.1f} points/s" if ran else "nothing left to run"
         counts = ", ".join(f"{verdicts.count(v)} {v}" for v in ("converged", "bounded", "diverged"))
-        out.print(f"{len(verdicts)} points ({counts}); {todo} run in {wall:.1f} s, {rate}", markup=False, highlight=False)
+        refined = f"refined map of " if sw.spec.refine is not None else ""
+        simulated = f", {sw.simulated()} simulated ({100 * sw.simulated() / len(verdicts):.0f} %)" if refined else ""
+        out.print(f"{refined}{len(verdicts)} points ({counts}{simulated}); {ran} run in {wall:.1f} s, {rate}",
+                  markup=False, highlight=False)
         out.print(f"results: {target / 'results.parquet'}  map: {target / 'map.png'}", markup=False, highlight=False)
 
     guard(body)

@@ -54,7 +54,12 @@ def map_figure(table: pa.Table, keys: list[str]) -> Figure:
         y = np.zeros(len(verdict)) if y is None else y
     fig = Figure(figsize=(8.0, 6.0), dpi=100, layout="constrained")
     ax = fig.subplots()
+    simulated = np.asarray(table.column("simulated").to_pylist()) if "simulated" in table.column_names else None
     conv = verdict == "converged"
+    if simulated is not None:  # a refined map: converged points that were inferred have no settling time
+        inferred = conv & ~simulated
+        ax.scatter(x[inferred], y[inferred], c="#b8e0b8", s=_size(len(x)), marker="s", label="converged (inferred)")
+        conv = conv & simulated
     sc = ax.scatter(x[conv], y[conv], c=settle[conv], cmap="viridis", s=_size(len(x)), marker="s",
                     label="converged (colour: force settling time)")
     if conv.any():
@@ -76,7 +81,10 @@ def map_figure(table: pa.Table, keys: list[str]) -> Figure:
             ax.scatter(x[mask], y[mask], facecolors="none", edgecolors="black" if column == "sdp_certified" else
                        "#b000b0", s=_size(len(x)) * style["s"], marker=style["marker"], linewidths=1.1, label=label)
         certified += f"; {label}: {mask.sum()}"
-    if not certified:
+    if simulated is not None:
+        ax.scatter(x[simulated], y[simulated], c="black", s=2.0, marker=".", label="simulated")
+        certified += f"; refined: {simulated.sum()} of {len(verdict)} points simulated"
+    elif not certified:
         certified = "; certificates not computed"
     certified = "\n" + certified.lstrip("; ")
     ax.set_xlabel(axis_label(keys[0]))

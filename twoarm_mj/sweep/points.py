@@ -86,6 +86,11 @@ class Points:
     def __len__(self) -> int:
         return self._n
 
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """The grid's axis lengths (a grid only)."""
+        return tuple(len(axis) for axis in self._grid)
+
     def __getitem__(self, i: int) -> dict[str, Any]:
         """{key: value} of point ``i``."""
         if not 0 <= i < self._n:

@@ -32,7 +32,7 @@ from twoarm_mj.sweep.spec import axis_column, axis_unit, load_sweep
 
 __all__ = ["Sweep", "SWEEP_FILES"]
 
-SWEEP_FILES = ("sweep.yaml", "fingerprint.json", "chunks", "traces", "results.parquet", "map.png")  # a sweep's folder
+SWEEP_FILES = ("sweep.yaml", "fingerprint.json", "chunks", "traces", "results.parquet", "refined.parquet", "map.png")  # a sweep's folder
 _RESULT_TYPES = {"verdict": pa.string(), "reason": pa.string(), "law": pa.string(), "leader_law": pa.string(),
                  "backend": pa.string(), "steps": pa.int64(), "saturated_steps": pa.int64(),
                  "paper_lambda2_kind": pa.string(), "paper_holds": pa.bool_(), "paper_best_holds": pa.bool_(),
@@ -70,7 +70,7 @@ def _differences(old: dict | None, new: dict, finished: list[int], chunks: list[
     return out
 
 
-class _Lazy:
+class Lazy:
     """``n`` chunks' configs, made as they are iterated: a sweep's memory is O(chunk)."""
 
     def __init__(self, n: int, make: Callable[[], Iterable]):
@@ -100,6 +100,12 @@ class Sweep:
     def _chunk_file(self, c: int) -> Path:
         return self.out / "chunks" / f"chunk-{c:05d}.parquet"
 
+    def simulated(self) -> int:
+        """How many points have their results on disk."""
+        if self.spec.refine is not None:
+            return sum(pq.ParquetFile(p).metadata.num_rows for p in (self.out / "chunks").glob("refine-*.parquet"))
+        return sum(len(self.chunks[c]) for c in range(len(self.chunks)) if self._chunk_file(c).is_file())
+
     def pending(self) -> list[int]:
         return [c for c in range(len(self.chunks)) if not self._chunk_file(c).is_file()]
 
@@ -121,7 +127,9 @@ class Sweep:
                 elif path.exists() or path.is_symlink():
                     path.unlink()
         finished = [c for c in range(len(self.chunks)) if c not in set(self.pending())]
-        has_chunks = (self.out / "chunks").is_dir() and any((self.out / "chunks").glob("chunk-*.parquet"))
+        has_chunks = (self.out / "chunks").is_dir() and any((self.out / "chunks").glob("*.parquet"))
+        if has_chunks and self.spec.refine is not None:
+            finished = list(range(len(self.chunks)))  # a refinement's chunks mix points: all must match
         new = self.fingerprint()
         if has_chunks and not resume:
             raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it "
@@ -155,19 +163,23 @@ class Sweep:
         return {"sweep": self.spec.model_dump(mode="json"), "points": len(self.points), "axes": self.keys}
 
     def write_chunk(self, c: int, rows: list[dict], trace: dict | None = None) -> None:
-        """A finished chunk's rows (and decimated traces): its trace first, so a chunk file
-        always has its trace beside it."""
+        """A finished chunk's rows (and decimated traces)."""
+        self.write_rows(self.chunks[c], rows, trace, f"chunk-{c:05d}")
+
+    def write_rows(self, ids, rows: list[dict], trace: dict | None, name: str) -> None:
+        """The rows of the points ``ids`` as chunks/NAME.parquet (and their traces as
+        traces/NAME.parquet): the trace first, so a chunk file always has its trace beside it."""
         if trace:
             (self.out / "traces").mkdir(exist_ok=True)
             columns = dict(trace)
-            columns["point"] = np.asarray(self.chunks[c])[columns["point"]]
-            tmp = self.out / "traces" / f".chunk-{c:05d}.tmp"
+            columns["point"] = np.asarray(ids)[columns["point"]]
+            tmp = self.out / "traces" / f".{name}.tmp"
             pq.write_table(pa.table(columns), tmp)
-            tmp.replace(self.out / "traces" / f"chunk-{c:05d}.parquet")
-        table = self._table(self.chunks[c], rows)
-        tmp = self._chunk_file(c).with_suffix(".tmp")
+            tmp.replace(self.out / "traces" / f"{name}.parquet")
+        table = self._table(list(ids), rows)
+        tmp = self.out / "chunks" / f".{name}.tmp"
         pq.write_table(table, tmp)
-        tmp.replace(self._chunk_file(c))
+        tmp.replace(self.out / "chunks" / f"{name}.parquet")
 
     def _table(self, ids: list[int], rows: list[dict]) -> pa.Table:
         """One chunk's rows with a fixed schema, so every chunk concatenates with the others."""
@@ -192,9 +204,14 @@ class Sweep:
             progress: Callable[[int], None] | None = None,
             stop_requested: Callable[[], bool] | None = None) -> pa.Table | None:
         """Run the pending chunks with ``engine``, each written as it finishes, and gather
-        results.parquet; None if ``stop_requested`` said to stop first (finished chunks stay)."""
+        results.parquet; None if ``stop_requested`` said to stop first (finished chunks stay).
+        A ``refine:`` sweep runs only the points its refinement asks for (sweep/refine.py)."""
+        if self.spec.refine is not None:
+            from twoarm_mj.sweep.refine import run_refined
+
+            return run_refined(self, engine, progress=progress, stop_requested=stop_requested)
         pending = self.pending()
-        payload = _Lazy(len(pending), lambda: (self.configs(c) for c in pending))  # made as the engine takes them
+        payload = Lazy(len(pending), lambda: (self.configs(c) for c in pending))  # made as the engine takes them
         results = engine(payload, self.spec.trace_every, self.spec.certificates)
         try:
             for slot, (rows, trace) in results:
@@ -207,16 +224,17 @@ class Sweep:
             results.close()  # stops a pool or cancels a cluster's tasks
         return self.gather()
 
-    def gather(self) -> pa.Table:
-        """Write results.parquet from the chunk files, one at a time (they are in point order),
-        and return it."""
+    def gather(self, files: list[Path] | None = None) -> pa.Table:
+        """Write results.parquet from the chunk files (``files``, in point order: default, the
+        grid's chunks), one at a time, and return it."""
+        files = files if files is not None else [self._chunk_file(c) for c in range(len(self.chunks))]
         prov = run_provenance(self.make.base.model_dump_json(), None, sweep_sha256=hashlib.sha256(
             json.dumps(self._resolved(), sort_keys=True).encode()).hexdigest()[:16], points=len(self.points))
         tmp = self.out / ".results.parquet.tmp"
         writer = None
         try:
-            for c in range(len(self.chunks)):
-                table = pq.read_table(self._chunk_file(c))
+            for path in files:
+                table = pq.read_table(path)
                 if writer is None:  # "config_sha256": the base config's
                     writer = pq.ParquetWriter(tmp, table.schema.with_metadata(parquet_metadata(prov)))
                 writer.write_table(table)

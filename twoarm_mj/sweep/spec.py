@@ -14,6 +14,7 @@ A sweep file::
     trace_every: 0                          # n > 0 keeps every n-th step in traces/
     certificates: true                      # each point's stability certificates (0.3-2 s each)
     integrator: Euler                       # exploration preset: sim.integrator of every point
+    refine: {start: 8}                      # two-axis grid: simulate only near the verdicts' boundary
 
 Axis values are YAML values applied like ``--set`` (so ``leader.kp: [400, 900]`` sweeps the
 scalar gain, and a value may itself be a list). The file is read like a config file (same size,
@@ -27,13 +28,13 @@ import re
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from twoarm_mj.errors import ConfigError, short_repr
 from twoarm_mj.model.config import Integrator
 from twoarm_mj.model.loading import config_reference, read_yaml_file
 
-__all__ = ["axis_column", "axis_unit", "check_columns", "SweepSpec", "RandomSpec", "load_sweep", "MAX_POINTS"]
+__all__ = ["axis_column", "axis_unit", "check_columns", "SweepSpec", "RandomSpec", "RefineSpec", "load_sweep", "MAX_POINTS"]
 
 MAX_POINTS = 1_000_000  # points are made lazily (sweep/points.py): checking a million takes about 90 s
 
@@ -61,6 +62,13 @@ class RandomSpec(_Strict):
         return axes
 
 
+class RefineSpec(_Strict):
+    """``refine:`` of a sweep file: map the boundary between verdicts over a two-axis grid,
+    simulating only where neighbouring points disagree (twoarm_mj/sweep/refine.py)."""
+
+    start: int = Field(8, ge=2, le=1024, description="the coarse grid's step, in points of the grid's axes")
+
+
 class SweepSpec(_Strict):
     base: str = Field(description="base config, relative to the sweep file")
     set: tuple[str, ...] = Field((), description="overrides of the base")
@@ -73,12 +81,21 @@ class SweepSpec(_Strict):
         "sim.integrator of every point (after set, before the axes): Euler or implicitfast to explore about "
         "4x faster than RK4, with the same verdict at 1023 of the 1024 points of sweeps/gains.yaml"))
 
+    refine: RefineSpec | None = Field(None, description=(
+        "map the verdicts' boundary over the grid's two axes, simulating only where neighbours disagree"))
+
     @field_validator("grid")
     @classmethod
     def _grid(cls, grid):
         if grid is not None and not grid:
             raise ValueError("grid needs at least one axis")
         return grid
+
+    @model_validator(mode="after")
+    def _refined(self):
+        if self.refine is not None and (self.grid is None or len(self.grid) != 2):
+            raise ValueError("refine needs a grid of exactly two axes")
+        return self
 
 
 def axis_column(key: str) -> str:
