@@ -156,3 +156,18 @@ def test_figures_refuses_before_drawing_anything_when_a_run_folder_it_needs_is_t
     assert result.exit_code == 2 and "runs/fig5_small_gains" in result.output and "--force" in result.output
     assert not (tmp_path / "figures").exists() and sorted(p.name for p in (tmp_path / "runs").iterdir()) == \
         ["fig5_small_gains"], "nothing simulated, nothing drawn"
+
+
+def test_every_shipped_config_and_a_scalar_gain_pass_the_json_schema_and_bad_ones_do_not():
+    jsonschema = pytest.importorskip("jsonschema")
+    schema = json.loads(invoke("schema").stdout)
+    shipped = sorted((ROOT / "configs").glob("*.yaml")) + sorted((ROOT / "examples").glob("*.yaml"))
+    for path in shipped:
+        jsonschema.validate(yaml.safe_load(path.read_text()) or {}, schema)
+    scalar = {"follower": {"kp": 400, "kd": 40}, "disturbance": {"leader": [{"kind": "sine", "amplitude": 0.5,
+                                                                            "frequency": 2.0}]}}
+    jsonschema.validate(scalar, schema)
+    load_config(None, ["follower.kp=400", "follower.kd=40"])  # what the schema takes, the loader takes
+    for bad in ({"follower": {"kp": [1, 2]}}, {"simulation": {}}, {"sim": {"timestep": "fast"}}):
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, schema)

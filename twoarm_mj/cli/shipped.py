@@ -24,7 +24,7 @@ def list_shipped() -> None:
 
 
 @app.command()
-def init(target: Path = typer.Argument(Path("."), help="folder to copy into (made if missing) [default: .]")) -> None:
+def init(target: Path = typer.Argument(Path("."), help="folder to copy into (made if missing)")) -> None:
     """Copy the built-in configs/, sweeps/ and examples/ into TARGET for editing (never overwrites)."""
 
     def body() -> None:

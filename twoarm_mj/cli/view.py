@@ -55,8 +55,8 @@ def keys() -> None:
 def schema() -> None:
     """Print the config's JSON Schema, for editors that complete and check YAML files.
 
-    For example, with VS Code's YAML extension, ``twoarm-mj schema > twoarm-mj.schema.json`` and a
-    first line ``# yaml-language-server: $schema=twoarm-mj.schema.json`` in each config.
+    For example, with VS Code's YAML extension: twoarm-mj schema > schema.json, and a first
+    line "# yaml-language-server: $schema=schema.json" in each config.
     """
     import json
 

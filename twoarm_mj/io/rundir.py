@@ -115,14 +115,15 @@ class RunFolder:
 
     def trace_writer(self, cfg: Config) -> TraceWriter:
         """Where the run of ``cfg`` streams its rows: the temporary folder's trace.parquet."""
-        return TraceWriter(self.tmp / "trace.parquet", metadata=parquet_metadata(_provenance(cfg, backend_for(cfg))))
+        self._prov = _provenance(cfg, backend_for(cfg))  # the same in trace.parquet and summary.json
+        return TraceWriter(self.tmp / "trace.parquet", metadata=parquet_metadata(self._prov))
 
     def finish(self, result: RunResult) -> Summary:
         """Write the run's files and swap the folder into place; returns the summary."""
         tmp = self.tmp
         evaluation = evaluate(result, certificates=self.certificates)
         summary = evaluation.summary
-        prov = _provenance(result.config, result.backend)
+        prov = getattr(self, "_prov", None) or _provenance(result.config, result.backend)
         if result.trace.path is None or result.trace.path.resolve() != (tmp / "trace.parquet").resolve():
             result.trace.write_parquet(tmp / "trace.parquet", metadata=parquet_metadata(prov))
         record = {**summary.to_dict(), "provenance": prov}

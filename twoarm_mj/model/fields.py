@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema
 
 __all__ = ["Num", "Pos", "NonNeg", "NonNegNum", "Gain3", "Vec3", "Torque3", "StrictModel", "exactly_three"]
 
@@ -37,9 +37,18 @@ Num = Annotated[float, BeforeValidator(_no_bool), Field(allow_inf_nan=False)]
 Pos = Annotated[float, BeforeValidator(_no_bool), Field(gt=0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 NonNegNum = Annotated[float, BeforeValidator(_no_bool), Field(ge=0, allow_inf_nan=False)]
-Gain3 = Annotated[tuple[NonNeg, NonNeg, NonNeg], BeforeValidator(exactly_three), BeforeValidator(_broadcast3)]
+
+
+def _one_or_three(number: dict) -> WithJsonSchema:
+    """The JSON Schema of a field that takes one number (the same on all three) or three."""
+    return WithJsonSchema({"anyOf": [number, {"type": "array", "items": number, "minItems": 3, "maxItems": 3}]})
+
+
+Gain3 = Annotated[tuple[NonNeg, NonNeg, NonNeg], BeforeValidator(exactly_three), BeforeValidator(_broadcast3),
+                  _one_or_three({"type": "number", "minimum": 0})]
 Vec3 = Annotated[tuple[Num, Num, Num], BeforeValidator(exactly_three)]
-Torque3 = Annotated[tuple[Num, Num, Num], BeforeValidator(exactly_three), BeforeValidator(_broadcast3)]
+Torque3 = Annotated[tuple[Num, Num, Num], BeforeValidator(exactly_three), BeforeValidator(_broadcast3),
+                    _one_or_three({"type": "number"})]
 
 
 class StrictModel(BaseModel):

@@ -136,8 +136,12 @@ class Sweep:
                                "or choose another folder"])
         if has_chunks:
             spec_file, print_file = self.out / "sweep.yaml", self.out / "fingerprint.json"
-            if spec_file.is_file() and load_yaml(spec_file.read_text()) != self._resolved():
-                raise ConfigError([f"--resume: '{self.out}' holds a different sweep (its sweep.yaml differs)"])
+            stored = load_yaml(spec_file.read_text()) if spec_file.is_file() else None
+            if stored is not None and stored != self._resolved():
+                a, b = _flat(stored), _flat(self._resolved())
+                changed = [f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+                raise ConfigError([f"--resume: '{self.out}' holds a different sweep: " + ", ".join(changed[:5])
+                                   + (f" and {len(changed) - 5} more" if len(changed) > 5 else "")])
             old = json.loads(print_file.read_text()) if print_file.is_file() else None
             problems = _differences(old, new, finished, self.chunks)
             if problems:
@@ -229,7 +233,8 @@ class Sweep:
         grid's chunks), one at a time, and return it."""
         files = files if files is not None else [self._chunk_file(c) for c in range(len(self.chunks))]
         prov = run_provenance(self.make.base.model_dump_json(), None, sweep_sha256=hashlib.sha256(
-            json.dumps(self._resolved(), sort_keys=True).encode()).hexdigest()[:16], points=len(self.points))
+            json.dumps(self._resolved(), sort_keys=True).encode()).hexdigest()[:16], points=len(self.points),
+            integrator=self.make.base.sim.integrator.value, refine=self.spec.refine is not None)
         tmp = self.out / ".results.parquet.tmp"
         writer = None
         try:
