@@ -3,6 +3,8 @@ error in mm, the sensor's reading beside the true force, labels apart (`view`: t
 
 from __future__ import annotations
 
+import gc
+
 import matplotlib.image as mpimg
 import numpy as np
 import pyarrow as pa
@@ -154,26 +156,129 @@ def _overlaps(boxes) -> list:
             if ba.overlaps(bb) and a.split("|")[0] != b.split("|")[0]]
 
 
-def test_compare_labels_each_axis_once_and_nothing_overlaps(tmp_path):
+def _place(ax) -> str:
+    return str([round(float(v), 6) for v in ax.get_position().bounds])
+
+
+def _texts(fig) -> list:
+    """(group|text, box in pixels) of every text drawn: axis labels, titles, tick labels in view,
+    legends, the figure's title; an axes, its twin and its inset are one group (their texts may
+    share the panel). Call after a draw (``save``), which places the labels."""
+    renderer = fig.canvas.get_renderer()
+    boxes = []
+    for k, ax in enumerate(fig.axes):
+        group = _place(ax)  # an axes and its twin: one group
+        for a in [ax, *ax.child_axes]:
+            texts = [a.xaxis.label, a.yaxis.label, a.title]
+            for axis in (a.xaxis, a.yaxis):
+                if not axis.get_visible():  # a twin's x axis
+                    continue
+                lo, hi = sorted(axis.get_view_interval())
+                texts += [t for loc, t in zip(axis.get_majorticklocs(), axis.get_majorticklabels())
+                          if lo <= loc <= hi and t.get_visible()]  # those drawn
+            boxes += [(f"{group}|{k}|{t.get_text()}", t.get_window_extent(renderer)) for t in texts if t.get_text()]
+        if ax.get_legend() is not None:
+            boxes.append((f"legend {k}|", ax.get_legend().get_window_extent(renderer)))
+    boxes += [(f"figure legend {i}|", leg.get_window_extent(renderer)) for i, leg in enumerate(fig.legends)]
+    if fig.get_suptitle():
+        boxes.append(("suptitle|", fig._suptitle.get_window_extent(renderer)))
+    return boxes
+
+
+def _outside(fig, boxes) -> list:
+    """The texts not wholly inside the figure (cut off at its edge)."""
+    w, h = fig.canvas.get_width_height()
+    return [name for name, b in boxes if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > w + 0.5 or b.y1 > h + 0.5]
+
+
+def _panels_overlapping_texts(fig, boxes) -> list:
+    """(panel, text) where a text of another panel, a legend or the title lies on a panel's frame."""
+    renderer = fig.canvas.get_renderer()
+    frames = {_place(ax): ax.get_window_extent(renderer) for ax in fig.axes}
+    return [(group, name) for group, frame in frames.items() for name, b in boxes
+            if not name.startswith(group) and b.overlaps(frame)]
+
+
+def _compare(tmp_path):
     runs = []
     for stem, title in PAPER_FIGURES.values():
         result = run_config(stem)
         runs.append((title, result.trace, summarize(result)))
     fig = compare_figure(runs)
-    save(fig, tmp_path / "compare.png")  # lays the figure out
+    save(fig, tmp_path / "compare.png")  # draws it: the labels are placed
+    return fig
+
+
+def test_compare_labels_each_axis_once_and_nothing_overlaps(tmp_path):
+    fig = _compare(tmp_path)
     labels = [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel()]
     # forces, x, error on the first column's left; y (the motion panel's right axis) on the last column
     assert sorted(labels) == sorted([FORCE_LABEL, "object centre x [m]", ERROR_LABEL, "object centre y [m]"])
     (y_axis,) = [ax for ax in fig.axes if ax.get_ylabel() == "object centre y [m]"]
     assert y_axis.get_position().x0 > 0.7, "the right-axis label sits at the right of the last column"
-    renderer = fig.canvas.get_renderer()
-    boxes = []
-    for k, ax in enumerate(fig.axes):
-        lo, hi = ax.get_ylim()
-        ticks = [t for loc, t in zip(ax.get_yticks(), ax.get_yticklabels()) if lo <= loc <= hi]  # those drawn
-        texts = [ax.yaxis.label, ax.title, *ticks]
-        boxes += [(f"{k}|{t.get_text()}", t.get_window_extent(renderer)) for t in texts if t.get_text()]
+    boxes = _texts(fig)
+    assert len(boxes) > 100  # every tick label in view, axis label, title, legend
     assert not _overlaps(boxes)
+    assert not _panels_overlapping_texts(fig, boxes)
+    assert not _outside(fig, boxes)
+
+
+def test_the_run_figures_texts_neither_overlap_nor_leave_the_figure(tmp_path):
+    for stem in ("noisy_sensor", "fig5_small_gains"):  # three title lines and an inset; the divergence marker
+        result = run_config(stem)
+        fig = run_figure(result.trace, summarize(result), result.config, stem)
+        save(fig, tmp_path / f"{stem}.png")
+        boxes = _texts(fig)
+        assert sum(name.startswith("legend") for name, _ in boxes) == 3
+        assert not _overlaps(boxes), stem
+        assert not _panels_overlapping_texts(fig, boxes), stem
+        assert not _outside(fig, boxes), stem
+
+
+def test_the_overlap_checks_see_panels_packed_too_close(tmp_path):
+    # the checks above are only worth something if they fail on a bad layout: pack the panels
+    fig = _compare(tmp_path)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.02, top=0.97, wspace=0.02, hspace=0.02)
+    save(fig, tmp_path / "packed.png")
+    boxes = _texts(fig)
+    assert _overlaps(boxes) and _panels_overlapping_texts(fig, boxes) and _outside(fig, boxes)
+    result = run_config("noisy_sensor")
+    fig = run_figure(result.trace, summarize(result), result.config, "noisy_sensor")
+    fig.subplots_adjust(hspace=0.0, top=0.99)
+    save(fig, tmp_path / "packed_run.png")
+    boxes = _texts(fig)
+    assert _overlaps(boxes) and _panels_overlapping_texts(fig, boxes)
+
+
+def _positions(fig) -> np.ndarray:
+    return np.array([ax.get_position().extents for ax in fig.axes] + [[0.5, fig._suptitle.get_position()[1]] * 2])
+
+
+def test_the_figures_are_laid_out_as_the_constrained_layout_would(tmp_path):
+    # the panels are placed by measuring their decorations once (not by matplotlib's layout engine,
+    # which measures every artist twice: half the time a figure took); they land where it would
+    cases = [run_figure(r.trace, summarize(r), r.config, stem) for stem in ("noisy_sensor", "fig3_critical")
+             for r in [run_config(stem)]]
+    cases.append(_compare(tmp_path))
+    for fig in cases:
+        w, h = fig.canvas.get_width_height()
+        ours = _positions(fig)
+        fig.set_layout_engine("constrained")
+        fig.get_layout_engine().execute(fig)
+        assert np.abs((ours - _positions(fig)) * [w, h, w, h]).max() < 1.0  # pixels
+
+
+def test_figures_draw_only_the_ticks_in_view_and_leave_the_collector_on(tmp_path):
+    result = run_config("fig3_critical")
+    fig = run_figure(result.trace, summarize(result), result.config, "fig3")
+    save(fig, tmp_path / "f.png")
+    assert gc.isenabled()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_visible():
+                lo, hi = sorted(axis.get_view_interval())
+                locs = axis.get_majorticklocs()
+                assert len(locs) >= 4 and all(lo - 1e-9 <= v <= hi + 1e-9 for v in locs)
 
 
 def test_map_axes_carry_units_and_the_title_counts_the_points():

@@ -13,15 +13,12 @@ work headless.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.layout_engine import PlaceHolderLayoutEngine
-from matplotlib.ticker import MaxNLocator
 
 from twoarm_mj.analysis.metrics import POSITION_BAND, Summary
+from twoarm_mj.io.figure_layout import _gc_paused, _InView, _lay_out, save
 from twoarm_mj.loop.trace import Trace
 from twoarm_mj.model.config import Config
 
@@ -121,7 +118,8 @@ def _draw(ax_f, ax_m, ax_e, c: dict, summary: Summary) -> tuple[list, object]:
                       xycoords=("data", "axes fraction"), xytext=(-6, 0), textcoords="offset points",
                       ha="right", va="center", color=DIVERGED_COLOUR, fontweight="bold")
     for ax in (ax_f, ax_m, ax_y, ax_e):  # readable in a short panel, and fewer ticks to lay out
-        ax.yaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+        ax.yaxis.set_major_locator(_InView(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+    ax_e.xaxis.set_major_locator(_InView(nbins="auto", steps=[1, 2, 2.5, 5, 10]))  # AutoLocator's; shared
     for ax in (ax_f, ax_m, ax_e):
         ax.grid(True, alpha=0.3)
         ax.set_xlim(0.0, end)
@@ -165,37 +163,44 @@ def _legend_above(ax, handles, title: str) -> None:
               frameon=False, title=title, title_fontsize="small", borderaxespad=0.2, handlelength=1.6)
 
 
+@_gc_paused
 def run_figure(trace: Trace, summary: Summary, cfg: Config, title: str) -> Figure:
     """One run in the paper's layout: forces above, task-space motion below, position error last.
 
     ``title`` (the run folder's name, or the paper figure's) heads the figure, above the gains.
     """
-    fig = Figure(figsize=SIZE, dpi=DPI, layout="constrained")
+    fig = Figure(figsize=SIZE, dpi=DPI)
+    FigureCanvasAgg(fig)
     ax_f, ax_m, ax_e = fig.subplots(3, 1, sharex=True, height_ratios=_RATIOS)
     c = _columns(trace)
-    handles, _ = _draw(ax_f, ax_m, ax_e, c, summary)
+    handles, ax_y = _draw(ax_f, ax_m, ax_e, c, summary)
     nf = len(handles) - 8
     _legend_above(ax_f, handles[:nf], f"interaction forces ({_verdict_line(summary)})")
     _legend_above(ax_m, handles[nf:nf + 4], "leader motion in task space")
     _legend_above(ax_e, handles[nf + 4:], "position error of the object centre, actual - desired")
     _zoom(ax_f, handles[:nf], c, summary)
     sensor = _sensor(cfg)
-    fig.suptitle(f"{title}\n{_gains(cfg)}" + (f"\n{sensor}" if sensor else ""), fontsize="medium")
+    head = fig.suptitle(f"{title}\n{_gains(cfg)}" + (f"\n{sensor}" if sensor else ""), fontsize="medium")
+    _lay_out(fig, [[[ax_f]], [[ax_m, ax_y]], [[ax_e]]], _RATIOS, head)
     return fig
 
 
+@_gc_paused
 def compare_figure(runs: list[tuple[str, Trace, Summary]]) -> Figure:
     """The four regimes side by side: a column per run, forces, motion and position error.
 
     The axis labels are drawn once: left ones on the first column, the motion panel's right
     (y) axis on the last; tick labels are coloured like their axis.
     """
-    fig = Figure(figsize=COMPARE_SIZE, dpi=DPI, layout="constrained")
+    fig = Figure(figsize=COMPARE_SIZE, dpi=DPI)
+    FigureCanvasAgg(fig)
     axes = fig.subplots(3, len(runs), sharex="col", squeeze=False, height_ratios=_RATIOS)
     legend: dict[str, object] = {}
     last = len(runs) - 1
+    grid = [[[ax] for ax in row] for row in axes]
     for i, (title, trace, summary) in enumerate(runs):
         handles, twin = _draw(axes[0, i], axes[1, i], axes[2, i], _columns(trace), summary)
+        grid[1][i].append(twin)
         for h in handles:
             legend.setdefault(h.get_label(), h)
         axes[0, i].set_title(f"{title}\n{_verdict_line(summary)}", fontsize="medium")
@@ -204,27 +209,10 @@ def compare_figure(runs: list[tuple[str, Trace, Summary]]) -> Figure:
                 ax.set_ylabel("")
         if i != last:
             twin.set_ylabel("")
-    fig.legend(handles=list(legend.values()), loc="outside lower center", ncol=len(legend), frameon=False,
-               fontsize="small")
-    fig.suptitle("Force/position control of two arms: the four gain regimes of the paper (upper: forces; "
-                 "middle: leader motion in task space; lower: position error of the object centre)",
-                 fontsize="large")
+    foot = fig.legend(handles=list(legend.values()), loc="outside lower center", ncol=len(legend), frameon=False,
+                      fontsize="small")
+    head = fig.suptitle("Force/position control of two arms: the four gain regimes of the paper (upper: forces; "
+                        "middle: leader motion in task space; lower: position error of the object centre)",
+                        fontsize="large")
+    _lay_out(fig, grid, _RATIOS, head, foot)
     return fig
-
-
-def save(fig: Figure, path: str | Path) -> None:
-    """Write a PNG atomically (temporary name, then rename).
-
-    The constrained layout is solved once, on an Agg renderer, and then frozen: ``savefig``
-    with a layout engine would otherwise walk every artist once more (a draw without
-    rendering) before the real draw, a fifth or so of the time a save takes.
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    canvas = FigureCanvasAgg(fig)
-    engine = fig.get_layout_engine()
-    if engine is not None and not isinstance(engine, PlaceHolderLayoutEngine):
-        engine.execute(fig)
-        fig.set_layout_engine("none")
-    canvas.print_png(tmp)
-    tmp.replace(path)

@@ -15,7 +15,7 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from twoarm_mj.model.config import Config
 from twoarm_mj.model.loading import resolve, set_key, validate
 from twoarm_mj.sweep.spec import MAX_POINTS, SweepSpec, check_columns
 
-__all__ = ["Points", "PointConfigs", "expand_points", "point_configs", "check_points", "MAX_FAILED"]
+__all__ = ["Lazy", "Points", "PointConfigs", "expand_points", "point_configs", "check_points", "MAX_FAILED"]
 
 MAX_FAILED = 1000  # points a bad sweep is checked at before it is reported
 _GOT = re.compile(r"got .*?; ")
@@ -183,3 +183,16 @@ def _one_line(where: list, stopped: bool) -> str:
     more = len(where) - 1
     tail = f"; the same at {more}{'+' if stopped else ''} more point{'s' if more > 1 else ''}" if more else ""
     return f"point {i} ({short_repr(params, 120)}): {line}{tail}"
+
+
+class Lazy:
+    """``n`` chunks' configs, made as they are iterated: a sweep's memory is O(chunk)."""
+
+    def __init__(self, n: int, make: Callable[[], Iterable]):
+        self.n, self.make = n, make
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        return iter(self.make())

@@ -22,6 +22,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from twoarm_mj.sweep.points import Lazy
 from twoarm_mj.sweep.spec import axis_column
 
 __all__ = ["plan", "run_refined"]
@@ -84,8 +85,6 @@ def run_refined(sweep, engine, *, progress=None, stop_requested=None) -> pa.Tabl
     simulated points), refined.parquet (every point of the grid: its verdict and whether it was
     simulated) and return the latter. None if ``stop_requested`` said to stop (``--resume``
     continues where the rounds were)."""
-    from twoarm_mj.sweep.runner import Lazy
-
     chunks = sweep.out / "chunks"
     count = len(list(chunks.glob("refine-*.parquet")))
     while True:

@@ -27,7 +27,7 @@ from twoarm_mj.model.config import Config
 from twoarm_mj.model.loading import load_yaml
 from twoarm_mj.model.scene import MJCF_PATH
 from twoarm_mj.sweep.engines import RESULT_UNITS
-from twoarm_mj.sweep.points import PointConfigs, Points, check_points
+from twoarm_mj.sweep.points import Lazy, PointConfigs, Points, check_points
 from twoarm_mj.sweep.spec import axis_column, axis_unit, load_sweep
 
 __all__ = ["Sweep", "SWEEP_FILES"]
@@ -68,19 +68,6 @@ def _differences(old: dict | None, new: dict, finished: list[int], chunks: list[
         out.append(f"the points of {len(stale)} finished chunk(s) are not this sweep's (first: points "
                    f"{chunks[stale[0]][0]}-{chunks[stale[0]][-1]})")
     return out
-
-
-class Lazy:
-    """``n`` chunks' configs, made as they are iterated: a sweep's memory is O(chunk)."""
-
-    def __init__(self, n: int, make: Callable[[], Iterable]):
-        self.n, self.make = n, make
-
-    def __len__(self) -> int:
-        return self.n
-
-    def __iter__(self):
-        return iter(self.make())
 
 
 class Sweep:
