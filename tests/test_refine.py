@@ -56,7 +56,7 @@ def test_an_island_smaller_than_a_coarse_cell_is_missed_as_documented():
 
 
 def test_on_the_gain_sweep_the_refined_map_has_the_full_grids_boundary_with_a_quarter_of_the_runs(tmp_path, root):
-    """sweeps/gains.yaml's two axes, 32 x 32 (Euler and 1.5 s runs, to keep the test quick). The
+    """sweeps/gains.yaml's two axes, 32 x 32 (Euler and 1.5-s runs, to keep the test quick). The
     full grid is run once; the refinement is replayed on its verdicts (a point's verdict is the
     same however it is reached: sweeps are deterministic), and the CLI's own refined sweep is
     the resume test's below."""

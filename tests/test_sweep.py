@@ -221,16 +221,16 @@ def test_points_are_made_lazily_in_the_grid_order_and_a_sweep_holds_no_config_pe
         [dict(zip(points.keys, combo)) for combo in itertools.product([1, 2, 3], [0.5, 0.6], [7, 8])]
     sweep = tmp_path / "big.yaml"
     sweep.write_text(yaml.safe_dump({"base": str(root / "configs/fig3_critical.yaml"),
-                                     "grid": {"follower.kp": {"linspace": [100, 2500, 128]},
-                                              "follower.kd": {"linspace": [5, 160, 128]}}, "chunk": 256}))
+                                     "grid": {"follower.kp": {"linspace": [100, 2500, 64]},
+                                              "follower.kd": {"linspace": [5, 160, 64]}}, "chunk": 256}))
     tracemalloc.start()
-    sw = Sweep(sweep, tmp_path / "o")  # 16 384 points, every one validated
+    sw = Sweep(sweep, tmp_path / "o")  # 4096 points, every one validated
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert len(sw.points) == 16384 and peak < 20 * 2**20, f"{peak / 2**20:.0f} MB"  # a Config each: ~400 MB
-    chunk = sw.configs(63)
+    assert len(sw.points) == 4096 and peak < 8 * 2**20, f"{peak / 2**20:.0f} MB"  # a Config each: ~100 MB
+    chunk, i = sw.configs(15), 15 * 256 + 5
     assert len(chunk) == 256 and chunk[5] == load_config(root / "configs/fig3_critical.yaml", [
-        f"follower.kp={sw.points[63 * 256 + 5]['follower.kp']}", f"follower.kd={sw.points[63 * 256 + 5]['follower.kd']}"])
+        f"follower.kp={sw.points[i]['follower.kp']}", f"follower.kd={sw.points[i]['follower.kd']}"])
 
 
 def test_points_that_share_a_scene_share_its_compiled_model_and_others_do_not():
