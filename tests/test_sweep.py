@@ -236,9 +236,34 @@ def test_points_are_made_lazily_in_the_grid_order_and_a_sweep_holds_no_config_pe
 def test_points_that_share_a_scene_share_its_compiled_model_and_others_do_not():
     from twoarm_mj.loop.params import LoopParams
 
-    a, b = (LoopParams(load_config(None, [f"follower.kp={kp}"])) for kp in (400, 900))
-    c = LoopParams(load_config(None, ["scene.object.mass=0.7"]))
+    a, b = (LoopParams(load_config(None, [f"follower.kp={kp}"]), share_model=True) for kp in (400, 900))
+    c = LoopParams(load_config(None, ["scene.object.mass=0.7"]), share_model=True)
     assert a.model is b.model and c.model is not a.model
+    single = LoopParams(load_config(None, ["follower.kp=400"]))  # a single run's model is its own
+    assert single.model is not a.model
     assert c.model.body("object").mass[0] == pytest.approx(0.7) and a.model.body("object").mass[0] == pytest.approx(0.5)
-    own = LoopParams(load_config(None, ["follower.law=user_laws:MyDecoupled", "follower.params={kp: 900, kd: 60}"]))  # a law of your own: a model of its own
+    own = LoopParams(load_config(None, ["follower.law=user_laws:MyDecoupled", "follower.params={kp: 900, kd: 60}"]),
+                     share_model=True)  # a law of your own: a model of its own
     assert own.model is not a.model
+
+
+def test_overlapping_axes_do_not_change_each_other_and_a_yaml_date_in_the_base_is_kept(tmp_path, root):
+    from twoarm_mj.sweep.runner import Sweep
+
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({
+        "base": str(root / "configs/fig3_critical.yaml"),
+        "grid": {"task.object_goal": [[1.8, 0.0, 0.0]], "task.object_goal.1": [0.01, 0.02, 0.03]}}, sort_keys=False))
+    sw = Sweep(tmp_path / "s.yaml", tmp_path / "o")
+    configs = sw.configs(0)
+    assert [c.task.object_goal[1] for c in configs] == [0.01, 0.02, 0.03]
+    assert [sw.points[i]["task.object_goal"] for i in range(3)] == [[1.8, 0.0, 0.0]] * 3  # the axis itself unchanged
+    base = tmp_path / "base.yaml"
+    base.write_text((root / "examples/integral_force.yaml").read_text() + "  \n")
+    data = yaml.safe_load(base.read_text())
+    data["follower"]["params"]["note"] = "x"
+    text = yaml.safe_dump(data).replace("note: x", "note: 2024-01-01")  # YAML reads a date object
+    base.write_text(text)
+    (tmp_path / "d.yaml").write_text(yaml.safe_dump({"base": str(base), "grid": {"sim.duration": [0.1]}}))
+    with pytest.raises(Exception) as info:  # the law does not take `note`: the sweep says so, as run does
+        Sweep(tmp_path / "d.yaml", tmp_path / "o2")
+    assert type(info.value).__name__ == "ConfigError" and "note" in str(info.value.problems)

@@ -43,10 +43,11 @@ def resolve(arg: Path, folder: str, what: str) -> Path:
     what is wrong with it), else the built-in ``folder/<arg>.yaml`` when ``arg`` is a bare name
     (``fig3_critical`` or ``fig3_critical.yaml``); ConfigError naming ``what`` and the built-in
     names when it is neither."""
-    if arg.exists() or arg.is_symlink() or arg.parent != Path("."):
-        return arg
     stem = arg.name[:-5] if arg.name.endswith(".yaml") else arg.name
-    if stem in names(folder):
+    builtin = arg.parent == Path(".") and stem in names(folder)
+    if arg.is_file() or (arg.exists() or arg.is_symlink()) and not builtin or arg.parent != Path("."):
+        return arg  # a file of that name wins; a folder does not (`sweep gains --out gains` made one)
+    if builtin:
         return bundled(folder) / f"{stem}.yaml"
     raise ConfigError([f"{what}: '{arg}' does not exist and is not a built-in name; built-in: "
                        f"{', '.join(names(folder)) or 'none'}"])

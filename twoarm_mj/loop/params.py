@@ -63,9 +63,11 @@ class LoopParams:
         vmax, fmax, det_tol, det_scale: divergence thresholds and 1 / (l1 l2).
     """
 
-    def __init__(self, cfg: Config):
+    def __init__(self, cfg: Config, *, share_model: bool = False):
         self.cfg = cfg
-        shared = builtin_laws(cfg)  # the compiled loop and the built-in laws never write into the model
+        # a sweep's compiled batch shares one model among the points of a scene: the compiled loop
+        # never writes into it; a single run's model is its own (it is handed out as RunResult.model)
+        shared = share_model and builtin_laws(cfg)
         self.model = build_model(cfg, shared=shared)
         self.index = ix = SceneIndex.of(self.model)
         self.period, self.substeps = cfg.sim.period, cfg.sim.substeps

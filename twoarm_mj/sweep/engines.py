@@ -93,7 +93,7 @@ def _kept(point: int, steps: np.ndarray, times: np.ndarray, F: np.ndarray, E: np
 
 def _run_native(configs: list[Config], nthread: int, trace_every: int,
                 certs: list[Certificates | None]) -> tuple[list[dict], list[dict]]:
-    points = [LoopParams(c) for c in configs]
+    points = [LoopParams(c, share_model=True) for c in configs]
     t0 = time.perf_counter()
     results = run_batch(points, nthread=nthread, trace_every=trace_every,
                         bands=[(force_band(c), POSITION_BAND) for c in configs],

@@ -4,15 +4,16 @@ config from the base resolved once.
 A 100,000-point sweep holds its axes (a few lists, or the random samples' columns) and one
 chunk's configs at a time, never a Config per point. A point's config is the base (the file
 read and ``set`` and ``integrator`` applied, once per sweep) plus its axis values, validated
-as a config file is (about 0.3 ms); the checks that read only the scene and the task, or only
+as a config file is (about 0.09 ms); the checks that read only the scene and the task, or only
 the laws, run once per distinct value (:func:`twoarm_mj.model.loading.validate`).
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
-import json
 import math
+import pickle
 import re
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
@@ -122,11 +123,13 @@ class PointConfigs:
         preset = [f"sim.integrator={spec.integrator.value}"] if spec.integrator is not None else []
         self.base_path = (Path(sweep_dir) / spec.base).resolve()
         self.base = validate(resolve(self.base_path, [*spec.set, *preset]))  # a bad base: its own errors
-        self._resolved = json.dumps(resolve(self.base_path, [*spec.set, *preset]))
+        self._resolved = pickle.dumps(resolve(self.base_path, [*spec.set, *preset]))  # YAML's dates too
 
     def __call__(self, values: dict[str, Any]) -> Config:
-        data = json.loads(self._resolved)
-        problems = [p for key, value in values.items() if (p := set_key(data, key, value)) is not None]
+        data = pickle.loads(self._resolved)
+        problems = [p for key, value in values.items()  # a copy of each value: axes may overlap
+                    if (p := set_key(data, key, copy.deepcopy(value) if isinstance(value, (list, dict)) else value))
+                    is not None]
         if problems:
             raise ConfigError(problems)
         return validate(data)

@@ -125,8 +125,8 @@ def _write_map_table(sweep, verdicts: dict[int, str], simulated: pa.Table) -> pa
     columns["verdict"] = pa.array([verdicts[i] for i in range(n)], pa.string())
     columns["simulated"] = pa.array([i in settle for i in range(n)], pa.bool_())
     columns["settling_time_force"] = pa.array([settle.get(i) for i in range(n)], pa.float64())
-    table = pa.table(columns)
-    tmp = sweep.out / ".refined.parquet.tmp"
+    table = pa.table(columns).replace_schema_metadata(pq.read_schema(sweep.out / "results.parquet").metadata)
+    tmp = sweep.out / ".refined.parquet.tmp"  # the provenance of results.parquet
     pq.write_table(table, tmp)
     tmp.replace(sweep.out / "refined.parquet")
     return table

@@ -58,6 +58,9 @@ def _differences(old: dict | None, new: dict, finished: list[int], chunks: list[
                    f" -> version {new['code']['twoarm_mj']}, source {new['code']['source']})")
     if old["mjcf"] != new["mjcf"]:
         out.append("the scene's MJCF (mjcf/dual_arm.xml) changed")
+    for key, what in (("mujoco", "MuJoCo's version"), ("backend", "the loop that runs the points")):
+        if old.get(key, new[key]) != new[key]:  # (an older fingerprint has neither)
+            out.append(f"{what} changed ({old[key]} -> {new[key]})")
     a, b = _flat(old["base"]), _flat(new["base"])
     changed = [f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
     if changed:
@@ -143,7 +146,12 @@ class Sweep:
     def fingerprint(self) -> dict:
         """What decides the results: the code, the scene's MJCF, the base config, and a hash of
         every point's fully resolved config, chunk by chunk."""
+        import mujoco
+
+        from twoarm_mj.loop.simulation import backend_for
+
         return {"code": code_version(), "mjcf": hashlib.sha256(MJCF_PATH.read_bytes()).hexdigest()[:16],
+                "mujoco": mujoco.__version__, "backend": backend_for(self.make.base),
                 "base": self.make.base.model_dump(mode="json"), "chunks": list(self._prints)}
 
     def configs(self, c: int) -> list[Config]:
