@@ -86,7 +86,7 @@ def sweep(
         ran = sw.simulated() - before
         rate = f"{ran / wall:.1f} points/s" if ran else "nothing left to run"
         counts = ", ".join(f"{verdicts.count(v)} {v}" for v in ("converged", "bounded", "diverged"))
-        refined = f"refined map of " if sw.spec.refine is not None else ""
+        refined = "refined map of " if sw.spec.refine is not None else ""
         simulated = f", {sw.simulated()} simulated ({100 * sw.simulated() / len(verdicts):.0f} %)" if refined else ""
         out.print(f"{refined}{len(verdicts)} points ({counts}{simulated}); {ran} run in {wall:.1f} s, {rate}",
                   markup=False, highlight=False)
