@@ -171,3 +171,16 @@ def test_every_shipped_config_and_a_scalar_gain_pass_the_json_schema_and_bad_one
     for bad in ({"follower": {"kp": [1, 2]}}, {"simulation": {}}, {"sim": {"timestep": "fast"}}):
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validate(bad, schema)
+
+
+def test_a_folder_named_like_a_built_in_does_not_shadow_it_but_a_file_does(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from twoarm_mj.io.bundled import bundled, resolve
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "gains").mkdir()  # what `twoarm-mj sweep gains --out gains` leaves
+    assert resolve(Path("gains"), "sweeps", "SWEEP") == bundled("sweeps") / "gains.yaml"
+    (tmp_path / "fig3_critical.yaml").write_text("sim: {duration: 0.1}\n")
+    assert resolve(Path("fig3_critical.yaml"), "configs", "CONFIG") == Path("fig3_critical.yaml")
+    assert resolve(Path("sub/none.yaml"), "configs", "CONFIG") == Path("sub/none.yaml")  # its loading reports it
