@@ -80,6 +80,7 @@ class RunFolder:
         self.out, self.force, self.recording, self.plot, self.steps, self.say = Path(out), force, recording, plot, \
             steps, say
         self.certificates, self.title = certificates, title
+        self._prov: dict | None = None  # set by trace_writer: one provenance for the trace and the summary
         self.tmp: Path | None = None
         self._lock = None
 
@@ -115,7 +116,7 @@ class RunFolder:
 
     def trace_writer(self, cfg: Config) -> TraceWriter:
         """Where the run of ``cfg`` streams its rows: the temporary folder's trace.parquet."""
-        self._prov = _provenance(cfg, backend_for(cfg))  # the same in trace.parquet and summary.json
+        self._prov = _provenance(cfg, backend_for(cfg))
         return TraceWriter(self.tmp / "trace.parquet", metadata=parquet_metadata(self._prov))
 
     def finish(self, result: RunResult) -> Summary:
@@ -123,7 +124,7 @@ class RunFolder:
         tmp = self.tmp
         evaluation = evaluate(result, certificates=self.certificates)
         summary = evaluation.summary
-        prov = getattr(self, "_prov", None) or _provenance(result.config, result.backend)
+        prov = self._prov or _provenance(result.config, result.backend)
         if result.trace.path is None or result.trace.path.resolve() != (tmp / "trace.parquet").resolve():
             result.trace.write_parquet(tmp / "trace.parquet", metadata=parquet_metadata(prov))
         record = {**summary.to_dict(), "provenance": prov}

@@ -195,10 +195,11 @@ class LocalEngine:
         window = 2 * (self.workers or os.cpu_count() or 1)
         try:
             for slot, chunk in enumerate(payload):
-                if pool is None and (certificates or not _compiled(chunk)):
+                compiled = _compiled(chunk)
+                if pool is None and (certificates or not compiled):
                     ctx = multiprocessing.get_context("forkserver" if sys.platform == "linux" else "spawn")
                     pool = ctx.Pool(self.workers or os.cpu_count() or 1, initializer=_ignore_sigint)
-                if _compiled(chunk):  # the batch here; the certificates in the pool, before it
+                if compiled:  # the batch here; the certificates in the pool, before it
                     certs = pool.map(_certify_task, [(c, cwd) for c in chunk]) if certificates else None
                     yield slot, run_chunk(chunk, self.nthread, trace_every, certificates=certificates, certs=certs)
                 else:

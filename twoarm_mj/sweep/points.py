@@ -16,7 +16,7 @@ import math
 import pickle
 import re
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -122,8 +122,8 @@ class PointConfigs:
     def __init__(self, spec: SweepSpec, sweep_dir: Path):
         preset = [f"sim.integrator={spec.integrator.value}"] if spec.integrator is not None else []
         self.base_path = (Path(sweep_dir) / spec.base).resolve()
-        self.base = validate(resolve(self.base_path, [*spec.set, *preset]))  # a bad base: its own errors
         self._resolved = pickle.dumps(resolve(self.base_path, [*spec.set, *preset]))  # YAML's dates too
+        self.base = validate(pickle.loads(self._resolved))  # a bad base: its own errors
 
     def __call__(self, values: dict[str, Any]) -> Config:
         data = pickle.loads(self._resolved)
@@ -148,8 +148,7 @@ def check_points(points: Points, make: PointConfigs, chunks: list[range]) -> lis
                 digest.update(make(values).model_dump_json().encode())
             except ConfigError as exc:
                 failed += 1
-                for line in exc.problems:  # one problem, whatever its value: "key: got X; rule" -> "key: rule"
-                    problems.setdefault(_GOT.sub("", line), []).append((i, values, line))
+                _note(problems, i, values, exc)
                 if failed >= MAX_FAILED:
                     break
         prints.append(digest.hexdigest()[:16])
@@ -168,16 +167,17 @@ def point_configs(spec: SweepSpec, sweep_dir: Path, points: list[dict]) -> list[
         try:
             out.append(make(values))
         except ConfigError as exc:
-            for line in exc.problems:
-                problems.setdefault(_GOT.sub("", line), []).append((i, values, line))
+            _note(problems, i, values, exc)
     if problems:
         raise ConfigError([_one_line(where, False) for where in problems.values()])
     return out
 
 
-def chunk_configs(points: Points, make: PointConfigs, ids: range) -> Iterator[Config]:
-    for i in ids:
-        yield make(points[i])
+def _note(problems: dict, i: int, values: dict, exc: ConfigError) -> None:
+    """File point ``i``'s problems under what they say whatever the value ("key: got X; rule" ->
+    "key: rule"), so that each is reported once."""
+    for line in exc.problems:
+        problems.setdefault(_GOT.sub("", line), []).append((i, values, line))
 
 
 def _one_line(where: list, stopped: bool) -> str:

@@ -16,14 +16,12 @@ a fifth of the simulations (tests/test_refine.py).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from twoarm_mj.sweep.points import Lazy
-from twoarm_mj.sweep.spec import axis_column
 
 __all__ = ["plan", "run_refined"]
 
@@ -105,27 +103,21 @@ def run_refined(sweep, engine, *, progress=None, stop_requested=None) -> pa.Tabl
                     return None
         finally:
             results.close()
-    files = sorted(chunks.glob("refine-*.parquet"))
-    table = pa.concat_tables([pq.read_table(p) for p in files]).sort_by("point")
-    ordered = sweep.out / ".refine-sorted.parquet.tmp"  # results.parquet in point order, as a grid sweep's
-    pq.write_table(table, ordered)
-    sweep.gather([ordered])
-    ordered.unlink()
+    table = pa.concat_tables([pq.read_table(p) for p in sorted(chunks.glob("refine-*.parquet"))]).sort_by("point")
+    sweep.gather([table])  # results.parquet in point order, as a grid sweep's
     return _write_map_table(sweep, verdicts, table)
 
 
 def _write_map_table(sweep, verdicts: dict[int, str], simulated: pa.Table) -> pa.Table:
     settle = dict(zip(simulated.column("point").to_pylist(), simulated.column("settling_time_force").to_pylist()))
     n = len(sweep.points)
-    columns = {"point": pa.array(range(n), pa.int64())}
-    for key in sweep.keys:
-        values = [sweep.points[i][key] for i in range(n)]
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-        columns[axis_column(key)] = pa.array([float(v) for v in values] if numeric else [json.dumps(v) for v in values])
-    columns["verdict"] = pa.array([verdicts[i] for i in range(n)], pa.string())
-    columns["simulated"] = pa.array([i in settle for i in range(n)], pa.bool_())
-    columns["settling_time_force"] = pa.array([settle.get(i) for i in range(n)], pa.float64())
-    table = pa.table(columns).replace_schema_metadata(pq.read_schema(sweep.out / "results.parquet").metadata)
+    arrays, fields = sweep.axis_columns(range(n))
+    arrays += [pa.array([verdicts[i] for i in range(n)], pa.string()), pa.array([i in settle for i in range(n)]),
+               pa.array([settle.get(i) for i in range(n)], pa.float64())]
+    fields += [pa.field("verdict", pa.string()), pa.field("simulated", pa.bool_()),
+               pa.field("settling_time_force", pa.float64(), metadata={"unit": "s"})]
+    schema = pa.schema(fields, metadata=pq.read_schema(sweep.out / "results.parquet").metadata)
+    table = pa.Table.from_arrays(arrays, schema=schema)
     tmp = sweep.out / ".refined.parquet.tmp"  # the provenance of results.parquet
     pq.write_table(table, tmp)
     tmp.replace(sweep.out / "refined.parquet")

@@ -48,6 +48,13 @@ def _flat(d, prefix: str = "") -> dict:
     return {prefix.rstrip("."): d}
 
 
+def _changes(old: dict, new: dict) -> str:
+    """The keys whose values differ, ``key old -> new``, at most five named."""
+    a, b = _flat(old), _flat(new)
+    changed = [f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+    return ", ".join(changed[:5]) + (f" and {len(changed) - 5} more" if len(changed) > 5 else "")
+
+
 def _differences(old: dict | None, new: dict, finished: list[int], chunks: list[list[int]]) -> list[str]:
     """What differs between the fingerprint the finished chunks ran with and this sweep's."""
     if old is None:
@@ -61,11 +68,9 @@ def _differences(old: dict | None, new: dict, finished: list[int], chunks: list[
     for key, what in (("mujoco", "MuJoCo's version"), ("backend", "the loop that runs the points")):
         if old.get(key, new[key]) != new[key]:  # (an older fingerprint has neither)
             out.append(f"{what} changed ({old[key]} -> {new[key]})")
-    a, b = _flat(old["base"]), _flat(new["base"])
-    changed = [f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+    changed = _changes(old["base"], new["base"])
     if changed:
-        out.append("the base config changed: " + ", ".join(changed[:5]) + (f" and {len(changed) - 5} more"
-                                                                           if len(changed) > 5 else ""))
+        out.append(f"the base config changed: {changed}")
     stale = [c for c in finished if c >= len(old["chunks"]) or old["chunks"][c] != new["chunks"][c]]
     if stale and not changed:
         out.append(f"the points of {len(stale)} finished chunk(s) are not this sweep's (first: points "
@@ -128,10 +133,8 @@ class Sweep:
             spec_file, print_file = self.out / "sweep.yaml", self.out / "fingerprint.json"
             stored = load_yaml(spec_file.read_text()) if spec_file.is_file() else None
             if stored is not None and stored != self._resolved():
-                a, b = _flat(stored), _flat(self._resolved())
-                changed = [f"{k} {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
-                raise ConfigError([f"--resume: '{self.out}' holds a different sweep: " + ", ".join(changed[:5])
-                                   + (f" and {len(changed) - 5} more" if len(changed) > 5 else "")])
+                raise ConfigError([f"--resume: '{self.out}' holds a different sweep: "
+                                   f"{_changes(stored, self._resolved())}"])
             old = json.loads(print_file.read_text()) if print_file.is_file() else None
             problems = _differences(old, new, finished, self.chunks)
             if problems:
@@ -180,8 +183,8 @@ class Sweep:
         pq.write_table(table, tmp)
         tmp.replace(self.out / "chunks" / f"{name}.parquet")
 
-    def _table(self, ids: list[int], rows: list[dict]) -> pa.Table:
-        """One chunk's rows with a fixed schema, so every chunk concatenates with the others."""
+    def axis_columns(self, ids) -> tuple[list[pa.Array], list[pa.Field]]:
+        """``point`` and the axis values of the points ``ids``, as results.parquet holds them."""
         arrays, fields = [pa.array(ids, pa.int64())], [pa.field("point", pa.int64(), metadata={"unit": "1"})]
         points = [self.points[i] for i in ids]
         for key in self.keys:
@@ -193,6 +196,11 @@ class Sweep:
             else:  # lists, strings: as JSON text
                 arrays.append(pa.array([json.dumps(v) for v in values], pa.string()))
                 fields.append(pa.field(axis_column(key), pa.string(), metadata=meta))
+        return arrays, fields
+
+    def _table(self, ids: list[int], rows: list[dict]) -> pa.Table:
+        """One chunk's rows with a fixed schema, so every chunk concatenates with the others."""
+        arrays, fields = self.axis_columns(ids)
         for name in rows[0]:
             kind = _RESULT_TYPES.get(name, pa.float64())
             arrays.append(pa.array([r[name] for r in rows], kind))
@@ -223,18 +231,18 @@ class Sweep:
             results.close()  # stops a pool or cancels a cluster's tasks
         return self.gather()
 
-    def gather(self, files: list[Path] | None = None) -> pa.Table:
-        """Write results.parquet from the chunk files (``files``, in point order: default, the
-        grid's chunks), one at a time, and return it."""
-        files = files if files is not None else [self._chunk_file(c) for c in range(len(self.chunks))]
+    def gather(self, tables: Iterable[pa.Table] | None = None) -> pa.Table:
+        """Write results.parquet from ``tables`` in point order (default: the grid's chunk files,
+        read one at a time), and return it."""
+        if tables is None:
+            tables = (pq.read_table(self._chunk_file(c)) for c in range(len(self.chunks)))
         prov = run_provenance(self.make.base.model_dump_json(), None, sweep_sha256=hashlib.sha256(
             json.dumps(self._resolved(), sort_keys=True).encode()).hexdigest()[:16], points=len(self.points),
             integrator=self.make.base.sim.integrator.value, refine=self.spec.refine is not None)
         tmp = self.out / ".results.parquet.tmp"
         writer = None
         try:
-            for path in files:
-                table = pq.read_table(path)
+            for table in tables:
                 if writer is None:  # "config_sha256": the base config's
                     writer = pq.ParquetWriter(tmp, table.schema.with_metadata(parquet_metadata(prov)))
                 writer.write_table(table)
