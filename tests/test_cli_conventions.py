@@ -106,7 +106,7 @@ def test_init_refuses_a_folder_that_holds_any_file_it_would_write(tmp_path):
     assert sorted(p.name for p in (tmp_path / "lab").rglob("*")) == ["configs", "fig3_critical.yaml"]
 
 
-HEAVY = ("mujoco", "pyarrow", "rerun", "matplotlib", "scipy", "pydantic")
+HEAVY = ("mujoco", "pyarrow", "rerun", "matplotlib", "scipy", "pydantic", "pandas")
 
 
 @pytest.mark.parametrize("argv, allowed", [
@@ -121,6 +121,23 @@ def test_light_commands_do_not_import_the_heavy_libraries(argv, allowed):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
     imported = set(done.stderr.split()) - set(allowed)
     assert not imported, f"{argv} imported {sorted(imported)}"
+
+
+def test_a_run_and_reading_it_back_do_not_import_pandas(tmp_path):
+    # pyarrow imports pandas (a quarter of a second) when asked to convert numpy arrays; the trace
+    # crosses through buffers instead (pandas is installed with the test extra, so this can fail)
+    code = ("import sys; from twoarm_mj.cli import app\n"
+            "try:\n    app(['run', 'fig3_critical', '--no-recording', '--out', sys.argv[1]], prog_name='twoarm-mj')\n"
+            "except SystemExit as e:\n    assert e.code == 0, e.code\n"
+            "from twoarm_mj import read_run\n"
+            "trace = read_run(sys.argv[1]).trace\n"
+            "assert trace['force'].shape == (len(trace), 3) and trace.data.shape[0] == len(trace)\n"
+            "assert sum(len(rows) for _, rows in trace.chunks()) == len(trace)\n"
+            "print(' '.join(m for m in ('pandas', 'rerun', 'matplotlib') if m in sys.modules), file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stderr.split() == [], done.stderr[-2000:]
 
 
 def test_messages_speak_the_testbeds_words(tmp_path):

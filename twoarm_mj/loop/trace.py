@@ -108,8 +108,8 @@ class Trace:
         """All of it as one (steps, len(COLUMNS)) array (for a long run, prefer :meth:`chunks`)."""
         if self._data is not None:
             return self._data
-        table = pq.read_table(self.path, columns=COLUMNS)
-        return np.column_stack([table.column(n).to_numpy() for n in COLUMNS])
+        table = pq.ParquetFile(self.path).read(columns=COLUMNS)
+        return np.column_stack([_numpy(table.column(n)) for n in COLUMNS])
 
     def __getitem__(self, name: str) -> np.ndarray:
         """One column (steps,) by name, a group (steps, n) by group name (``"force"``), or ``"step"``."""
@@ -119,8 +119,8 @@ class Trace:
         if self._data is not None:
             out = self._data[:, cols]
         else:
-            table = pq.read_table(self.path, columns=COLUMNS[cols])
-            out = np.column_stack([table.column(n).to_numpy() for n in COLUMNS[cols]])
+            table = pq.ParquetFile(self.path).read(columns=COLUMNS[cols])
+            out = np.column_stack([_numpy(table.column(n)) for n in COLUMNS[cols]])
         return out if cols.stop - cols.start > 1 else out[:, 0]
 
     def chunks(self, size: int = CHUNK) -> Iterator[tuple[int, np.ndarray]]:
@@ -131,7 +131,7 @@ class Trace:
             return
         k0 = 0
         for batch in pq.ParquetFile(self.path).iter_batches(batch_size=size, columns=COLUMNS):
-            rows = np.column_stack([batch.column(i).to_numpy() for i in range(len(COLUMNS))])
+            rows = np.column_stack([_numpy(batch.column(i)) for i in range(len(COLUMNS))])
             yield k0, rows
             k0 += len(rows)
 
@@ -145,7 +145,7 @@ class Trace:
         """The trace as a pyarrow Table: ``step`` and every column, with units (and, read from a
         file, its provenance) in the schema's metadata."""
         if self.path is not None:
-            return pq.read_table(self.path)
+            return pq.ParquetFile(self.path).read()
         return _table(self._data, 0)
 
     def to_pandas(self):
@@ -161,10 +161,30 @@ _FIELDS = [pa.field("step", pa.int64(), metadata={"unit": "1"})] + [
     pa.field(n, pa.int32() if n in COUNTS else pa.float64(), metadata={"unit": UNITS[n]}) for n in COLUMNS]
 
 
+# Numbers cross between numpy and Arrow through their buffers: pa.array(ndarray), Array.to_numpy()
+# and pq.read_table() each import pandas, when it is installed, to ask whether the values are
+# pandas objects: a quarter of a second on every command that writes or reads a trace.
+
+def _arrow(values: np.ndarray) -> pa.Array:
+    """A numpy column (no nulls) as an Arrow array sharing its memory."""
+    values = np.ascontiguousarray(values)
+    return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
+
+
+def _numpy(column: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """A fixed-width Arrow column without nulls (a trace's) as a new numpy array."""
+    chunks = column.chunks if isinstance(column, pa.ChunkedArray) else [column]
+    dtype = np.dtype(column.type.to_pandas_dtype())
+    numbers = pa.types.is_integer(column.type) or pa.types.is_floating(column.type)
+    if not numbers or any(c.null_count for c in chunks):
+        raise ValueError(f"a trace column must be numbers without nulls, not {column.type}")
+    return np.concatenate([np.frombuffer(c.buffers()[1], dtype, len(c), c.offset * dtype.itemsize) for c in chunks]
+                          or [np.zeros(0, dtype)])
+
+
 def _table(rows: np.ndarray, k0: int, metadata: dict[str, str] | None = None) -> pa.Table:
-    arrays = [pa.array(np.arange(k0, k0 + len(rows), dtype=np.int64))]
-    arrays += [pa.array(np.ascontiguousarray(rows[:, i]).astype(np.int32) if n in COUNTS else
-                        np.ascontiguousarray(rows[:, i])) for i, n in enumerate(COLUMNS)]
+    arrays = [_arrow(np.arange(k0, k0 + len(rows), dtype=np.int64))]
+    arrays += [_arrow(rows[:, i].astype(np.int32) if n in COUNTS else rows[:, i]) for i, n in enumerate(COLUMNS)]
     return pa.Table.from_arrays(arrays, schema=pa.schema(_FIELDS, metadata=metadata))
 
 
