@@ -88,9 +88,12 @@ def test_a_refinement_interrupted_resumes_to_the_same_map(tmp_path, root, engine
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(spec, sort_keys=False))
     make = (lambda: DaskEngine(None, workers=1)) if engine == "dask" else LocalEngine
     once = Sweep(tmp_path / "s.yaml", tmp_path / "once")
+    done, totals = [], []
     with make() as e:
         once.prepare(resume=False)
-        whole = once.run(e)
+        whole = once.run(e, progress=done.append, planned=totals.append)
+    # the progress bar's total is known a round at a time: the 3 x 3 coarse grid first
+    assert totals[0] == 9 and totals == sorted(set(totals)) and totals[-1] == sum(done) == once.simulated() < 81
     twice = Sweep(tmp_path / "s.yaml", tmp_path / "twice")
     calls = []
     with make() as e:

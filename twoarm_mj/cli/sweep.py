@@ -62,18 +62,21 @@ def sweep(
                 locked(target), runner:  # connected (or refused) before the folder is made
             sw.prepare(resume=resume, force=force)
             before = sw.simulated()
-            todo = len(sw.points) - before  # a refinement runs a part of it
             t0 = time.perf_counter()
-            bar = Progress(TextColumn("sweep"), BarColumn(), TextColumn("{task.completed}/{task.total} points"),
+            # a refinement's total is known a round at a time: its bar (and ETA) is the round's
+            refining = sw.spec.refine is not None
+            bar = Progress(TextColumn("refine" if refining else "sweep"), BarColumn(),
+                           TextColumn("{task.completed}/{task.total} points"),
                            TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), console=err, transient=True)
-            task = bar.add_task("sweep", total=len(sw.points), completed=len(sw.points) - todo, rate="")
+            task = bar.add_task("sweep", total=before if refining else len(sw.points), completed=before, rate="")
             try:
                 with bar:
                     def advance(n: int) -> None:
-                        done = bar.tasks[0].completed + n - (len(sw.points) - todo)
+                        done = bar.tasks[0].completed + n - before
                         bar.update(task, advance=n, rate=f"{done / (time.perf_counter() - t0):.1f} points/s")
 
-                    table = sw.run(runner, progress=advance, stop_requested=lambda: interrupts.requested)
+                    table = sw.run(runner, progress=advance, planned=lambda total: bar.update(task, total=total),
+                                   stop_requested=lambda: interrupts.requested)
             except KeyboardInterrupt:
                 table = None
             if table is None:

@@ -77,7 +77,7 @@ def _known(chunks: Path) -> dict[int, str]:
     return known
 
 
-def run_refined(sweep, engine, *, progress=None, stop_requested=None) -> pa.Table | None:
+def run_refined(sweep, engine, *, progress=None, planned=None, stop_requested=None) -> pa.Table | None:
     """Run a ``refine:`` sweep with ``engine``, round by round, each round's points in chunks
     written as they finish (chunks/refine-NNNNN.parquet); then write results.parquet (the
     simulated points), refined.parquet (every point of the grid: its verdict and whether it was
@@ -90,6 +90,8 @@ def run_refined(sweep, engine, *, progress=None, stop_requested=None) -> pa.Tabl
         todo, verdicts = plan(sweep.points.shape, sweep.spec.refine.start, known)
         if verdicts is not None:
             break
+        if planned is not None:
+            planned(len(known) + len(todo))
         groups = [todo[i:i + sweep.spec.chunk] for i in range(0, len(todo), sweep.spec.chunk)]
         payload = Lazy(len(groups), lambda: ([sweep.make(sweep.points[i]) for i in ids] for ids in groups))
         results = engine(payload, sweep.spec.trace_every, sweep.spec.certificates)

@@ -209,14 +209,17 @@ class Sweep:
 
     def run(self, engine: Callable[[list[list[dict]], int], Iterable[tuple[int, tuple]]], *,
             progress: Callable[[int], None] | None = None,
+            planned: Callable[[int], None] | None = None,
             stop_requested: Callable[[], bool] | None = None) -> pa.Table | None:
         """Run the pending chunks with ``engine``, each written as it finishes, and gather
         results.parquet; None if ``stop_requested`` said to stop first (finished chunks stay).
-        A ``refine:`` sweep runs only the points its refinement asks for (sweep/refine.py)."""
+        ``progress(n)`` is told of each chunk's n points. A ``refine:`` sweep runs only the points
+        its refinement asks for (sweep/refine.py), round by round: ``planned(total)`` is told,
+        before each round, how many points will have been simulated when it ends."""
         if self.spec.refine is not None:
             from twoarm_mj.sweep.refine import run_refined
 
-            return run_refined(self, engine, progress=progress, stop_requested=stop_requested)
+            return run_refined(self, engine, progress=progress, planned=planned, stop_requested=stop_requested)
         pending = self.pending()
         payload = Lazy(len(pending), lambda: (self.configs(c) for c in pending))  # made as the engine takes them
         results = engine(payload, self.spec.trace_every, self.spec.certificates)
