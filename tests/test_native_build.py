@@ -231,3 +231,10 @@ def test_concurrent_builders_leave_one_library_and_its_matching_digest(cache):
         assert rc == 0 and out.strip() == str(len(layout.fields())), err[-2000:]
     (lib,) = _libraries(cache)
     _assert_sealed(lib)
+
+
+def test_the_layout_module_prints_the_header_the_build_writes_and_warns_of_nothing():
+    done = subprocess.run([sys.executable, "-W", "error", "-m", "twoarm_mj.loop.native.layout"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert done.stdout == layout.header()

@@ -5,8 +5,16 @@ declares the C/Python boundary, :mod:`~twoarm_mj.loop.native.single` runs one co
 :mod:`~twoarm_mj.loop.native.batch` many on MuJoCo's thread pool.
 """
 
-from twoarm_mj.loop.native.batch import NativeResults, run_batch
-from twoarm_mj.loop.native.build import NativeUnavailable, load
-from twoarm_mj.loop.native.single import NativeLoop
+import importlib
 
-__all__ = ["NativeUnavailable", "NativeResults", "load", "NativeLoop", "run_batch"]
+_LAZY = {"NativeResults": "batch", "run_batch": "batch", "NativeUnavailable": "build", "load": "build",
+         "NativeLoop": "single"}
+__all__ = list(_LAZY)
+
+
+def __getattr__(name: str):  # submodules import on first use (and `python -m ...layout` finds it unimported)
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"twoarm_mj.loop.native.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'twoarm_mj.loop.native' has no attribute {name!r}")
