@@ -171,7 +171,9 @@ def test_without_an_atomic_exchange_ctrl_c_between_the_two_renames_waits_for_the
         real_replace(a, b)
         calls.append(b)
         if len(calls) == 1:
-            os.kill(os.getpid(), signal.SIGINT)  # between the renames: blocked until both are done
+            # Ctrl-C between the renames, as Python delivers it: its handler, in the main thread
+            # (os.kill may land in another thread, whose handler runs whenever the main one looks)
+            signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
 
     monkeypatch.setattr(safety.os, "replace", replace)
     with pytest.raises(KeyboardInterrupt):
@@ -203,8 +205,10 @@ def test_kill_9_or_ctrl_c_at_random_moments_never_loses_or_half_writes_anything(
         args = ["sweep", _sweep_file(tmp_path, root), "--out", out, "--resume"]
     for trial in range(3):
         proc = _cli(*args)
-        time.sleep(rng.uniform(0.8, 4.0))
-        proc.send_signal(signal.SIGKILL if trial % 2 == 0 else signal.SIGINT)
+        try:  # a command that finished before its moment came was not interrupted: go on at once
+            proc.wait(timeout=rng.uniform(0.8, 4.0))
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGKILL if trial % 2 == 0 else signal.SIGINT)
         _, stderr = proc.communicate(timeout=60)
         assert "Traceback" not in stderr
         assert notes.read_text() == "a user's file beside the runs"
