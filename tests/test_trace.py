@@ -59,3 +59,15 @@ def test_the_file_has_integer_steps_and_counts_and_a_unit_on_every_column(tmp_pa
     assert memory.schema.equals(table.schema.remove_metadata())
     assert all(np.array_equal(memory.column(n).to_numpy(), table.column(n).to_numpy(), equal_nan=True)
                for n in table.column_names)
+
+
+def test_a_column_that_starts_inside_its_buffer_reads_from_its_start():
+    import pyarrow as pa
+
+    from twoarm_mj.loop.trace import _numpy
+
+    values = np.arange(10.0)
+    column = pa.chunked_array([pa.array(values).slice(3, 4), pa.array(values[:2])])  # offsets 3 and 0
+    np.testing.assert_array_equal(_numpy(column), [3.0, 4.0, 5.0, 6.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match="without nulls"):
+        _numpy(pa.array([1.0, None]))
