@@ -122,6 +122,8 @@ def lyapunov_sdp(M: np.ndarray) -> tuple[np.ndarray | None, str]:
     q[-1] = 1.0
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    settings.max_threads = 1  # a 79-variable problem: threads cost more than they save (63 vs 84 ms),
+    # a sweep's processes already use every core, and the bits cannot depend on the core count
     sol = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), q, sp.csc_matrix(np.vstack(blocks)), b,
                                  [clarabel.PSDTriangleConeT(n)] * (K + 2), settings).solve()
     status = str(sol.status).split(".")[-1]
