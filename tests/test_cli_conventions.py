@@ -124,6 +124,7 @@ def test_light_commands_do_not_import_the_heavy_libraries(argv, allowed):
 
 
 def test_a_run_and_reading_it_back_do_not_import_pandas(tmp_path):
+    pytest.importorskip("pandas")  # installed with the test extra; without it this tests nothing
     # pyarrow imports pandas (a quarter of a second) when asked to convert numpy arrays; the trace
     # crosses through buffers instead (pandas is installed with the test extra, so this can fail)
     code = ("import sys; from twoarm_mj.cli import app\n"
@@ -133,11 +134,11 @@ def test_a_run_and_reading_it_back_do_not_import_pandas(tmp_path):
             "trace = read_run(sys.argv[1]).trace\n"
             "assert trace['force'].shape == (len(trace), 3) and trace.data.shape[0] == len(trace)\n"
             "assert sum(len(rows) for _, rows in trace.chunks()) == len(trace)\n"
-            "print(' '.join(m for m in ('pandas', 'rerun', 'matplotlib') if m in sys.modules), file=sys.stderr)")
+            "print('IMPORTED', *(m for m in ('pandas', 'rerun', 'matplotlib') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True, text=True,
                           timeout=120, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stderr.split() == [], done.stderr[-2000:]
+    assert done.stdout.splitlines()[-1] == "IMPORTED", done.stdout[-2000:]
 
 
 def test_messages_speak_the_testbeds_words(tmp_path):

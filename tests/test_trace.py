@@ -1,8 +1,8 @@
 """The trace's file (twoarm_mj/loop/trace.py): what is written is what is read, however it is read.
 
 The numbers cross between numpy and Arrow through their buffers (not pa.array / to_numpy, which
-import pandas), so row groups, batches that start inside a row group (a buffer offset) and the
-integer count columns are each checked against the rows written.
+import pandas), so row groups, batches that do not line up with them, the integer count columns,
+byte order and a column that starts inside its buffer are each checked against the values.
 """
 
 from __future__ import annotations
@@ -55,8 +55,8 @@ def test_the_file_has_integer_steps_and_counts_and_a_unit_on_every_column(tmp_pa
     assert {str(table.schema.field(n).type) for n in COLUMNS if n not in COUNTS} == {"double"}
     assert all(table.schema.field(n).metadata[b"unit"].decode() == UNITS[n] for n in COLUMNS)
     assert table.column("step").to_pylist() == list(range(10))
-    memory = Trace(_rows(10)).to_arrow()  # the same table from memory as from the file
-    assert memory.schema.equals(table.schema.remove_metadata())
+    memory = Trace(_rows(10)).to_arrow()  # the same table from memory as from the file, units too
+    assert memory.schema.equals(table.schema.remove_metadata(), check_metadata=True)
     assert all(np.array_equal(memory.column(n).to_numpy(), table.column(n).to_numpy(), equal_nan=True)
                for n in table.column_names)
 
@@ -71,3 +71,12 @@ def test_a_column_that_starts_inside_its_buffer_reads_from_its_start():
     np.testing.assert_array_equal(_numpy(column), [3.0, 4.0, 5.0, 6.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="without nulls"):
         _numpy(pa.array([1.0, None]))
+
+
+def test_values_in_another_byte_order_or_type_are_stored_as_their_numbers():
+    rows = _rows(6)
+    for data in (rows.astype(">f8"), rows.astype(np.float32).astype(np.float64)):
+        table = Trace(data).to_arrow()
+        np.testing.assert_array_equal(table.column("time").to_numpy(), data[:, COLUMNS.index("time")])
+    assert Trace(rows.astype(">f8")).to_arrow().column("sat_leader").to_pylist() == \
+        rows[:, COLUMNS.index("sat_leader")].astype(int).tolist()

@@ -93,7 +93,11 @@ class Trace:
         if data is not None and (data.ndim != 2 or data.shape[1] != len(COLUMNS)):
             raise ValueError(f"trace data must be (steps, {len(COLUMNS)}), got {data.shape}")
         self._data, self.path = data, None if path is None else Path(path)
-        self._rows = len(data) if data is not None else pq.ParquetFile(self.path).metadata.num_rows
+        if data is None:
+            with pq.ParquetFile(self.path) as f:
+                self._rows = f.metadata.num_rows
+        else:
+            self._rows = len(data)
 
     @classmethod
     def read_parquet(cls, path: str | Path) -> "Trace":
@@ -108,7 +112,8 @@ class Trace:
         """All of it as one (steps, len(COLUMNS)) array (for a long run, prefer :meth:`chunks`)."""
         if self._data is not None:
             return self._data
-        table = pq.ParquetFile(self.path).read(columns=COLUMNS)
+        with pq.ParquetFile(self.path) as f:
+            table = f.read(columns=COLUMNS)
         return np.column_stack([_numpy(table.column(n)) for n in COLUMNS])
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -119,7 +124,8 @@ class Trace:
         if self._data is not None:
             out = self._data[:, cols]
         else:
-            table = pq.ParquetFile(self.path).read(columns=COLUMNS[cols])
+            with pq.ParquetFile(self.path) as f:
+                table = f.read(columns=COLUMNS[cols])
             out = np.column_stack([_numpy(table.column(n)) for n in COLUMNS[cols]])
         return out if cols.stop - cols.start > 1 else out[:, 0]
 
@@ -130,10 +136,11 @@ class Trace:
                 yield k0, self._data[k0:k0 + size]
             return
         k0 = 0
-        for batch in pq.ParquetFile(self.path).iter_batches(batch_size=size, columns=COLUMNS):
-            rows = np.column_stack([_numpy(batch.column(i)) for i in range(len(COLUMNS))])
-            yield k0, rows
-            k0 += len(rows)
+        with pq.ParquetFile(self.path) as f:
+            for batch in f.iter_batches(batch_size=size, columns=COLUMNS):
+                rows = np.column_stack([_numpy(batch.column(i)) for i in range(len(COLUMNS))])
+                yield k0, rows
+                k0 += len(rows)
 
     def write_parquet(self, path: str | Path, metadata: dict[str, str] | None = None) -> None:
         writer = TraceWriter(path, metadata=metadata)
@@ -145,7 +152,8 @@ class Trace:
         """The trace as a pyarrow Table: ``step`` and every column, with units (and, read from a
         file, its provenance) in the schema's metadata."""
         if self.path is not None:
-            return pq.ParquetFile(self.path).read()
+            with pq.ParquetFile(self.path) as f:
+                return f.read()
         return _table(self._data, 0)
 
     def to_pandas(self):
@@ -166,8 +174,11 @@ _FIELDS = [pa.field("step", pa.int64(), metadata={"unit": "1"})] + [
 # pandas objects: a quarter of a second on every command that writes or reads a trace.
 
 def _arrow(values: np.ndarray) -> pa.Array:
-    """A numpy column (no nulls) as an Arrow array sharing its memory."""
-    values = np.ascontiguousarray(values)
+    """A numpy column of integers or floats as an Arrow array (sharing its memory where it is
+    contiguous and in the machine's byte order, a native copy otherwise)."""
+    if values.dtype.kind not in "iuf":
+        raise TypeError(f"a trace column must be integers or floats, not {values.dtype}")
+    values = np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("="))
     return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
 
 
@@ -184,7 +195,7 @@ def _numpy(column: pa.Array | pa.ChunkedArray) -> np.ndarray:
 
 def _table(rows: np.ndarray, k0: int, metadata: dict[str, str] | None = None) -> pa.Table:
     arrays = [_arrow(np.arange(k0, k0 + len(rows), dtype=np.int64))]
-    arrays += [_arrow(rows[:, i].astype(np.int32) if n in COUNTS else rows[:, i]) for i, n in enumerate(COLUMNS)]
+    arrays += [_arrow(rows[:, i].astype(np.int32 if n in COUNTS else np.float64)) for i, n in enumerate(COLUMNS)]
     return pa.Table.from_arrays(arrays, schema=pa.schema(_FIELDS, metadata=metadata))
 
 
