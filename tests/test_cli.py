@@ -153,3 +153,20 @@ def test_analyze_prints_both_certificates_with_their_regions_and_the_summary_has
     # the same analysis from the run folder, without simulating again
     again = invoke("analyze", tmp_path / "fig3_critical")
     assert again.exit_code == 0 and f"decay rate {sdp['decay_rate']:.4g}" in again.stdout
+
+
+def test_analyze_computes_the_certificates_a_run_was_made_without(tmp_path, root):
+    made = invoke("run", root / "configs/fig3_critical.yaml", "--out", tmp_path / "fig3_critical", "--no-recording",
+                  "--no-certificates")
+    assert made.exit_code == 0, made.output
+    assert json.loads((tmp_path / "fig3_critical" / "summary.json").read_text())["stability"]["applies"] is False
+    for target in (tmp_path / "fig3_critical", root / "configs/fig3_critical.yaml"):
+        res = invoke("analyze", target, "--runs", tmp_path)
+        assert res.exit_code == 0, res.output
+        assert "asked for without them" not in res.stdout and "decay rate 1.2" in res.stdout, res.stdout
+        assert "run: simulated" not in res.stdout  # the run's own trace, not a new run
+    # a diverged run's verdict is kept: no certificate is claimed for it
+    invoke("run", root / "configs/fig5_small_gains.yaml", "--out", tmp_path / "fig5", "--no-recording",
+           "--no-certificates")
+    res = invoke("analyze", tmp_path / "fig5")
+    assert res.exit_code == 0 and "diverged" in res.stdout and "asked for without them" not in res.stdout

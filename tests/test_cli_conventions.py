@@ -94,6 +94,30 @@ def test_a_built_in_name_runs_the_shipped_config_and_a_local_file_wins(tmp_path,
     assert load_config(tmp_path / "own" / "config.yaml").sim.duration == 0.1
     missing = invoke("run", "fig9", "--no-recording")
     assert missing.exit_code == 2 and "fig3_critical" in missing.output and "'fig9'" in missing.output
+    nowhere = invoke("run", "configs/fig3_critical.yaml", "--no-recording")  # the README's path, in an empty folder
+    assert nowhere.exit_code == 2 and "'fig3_critical' is also a built-in name" in nowhere.output
+
+
+def test_a_bare_name_finds_the_copy_init_made_before_the_built_in_and_says_which(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert invoke("init", ".").exit_code == 0
+    copy = tmp_path / "configs" / "fig3_critical.yaml"
+    copy.write_text(copy.read_text().replace("duration: 3.0", "duration: 0.5"))
+    assert load_config(copy).sim.duration == 0.5, "the shipped file's duration line moved: update this test"
+    result = invoke("run", "fig3_critical", "--no-recording", "--no-certificates")
+    assert result.exit_code == 0, result.output
+    assert "config: configs/fig3_critical.yaml" in result.stderr
+    assert load_config(tmp_path / "runs" / "fig3_critical" / "config.yaml").sim.duration == 0.5
+    (tmp_path / "fig3_critical.yaml").write_text("sim: {duration: 0.1}\n")  # one beside it wins over configs/
+    beside = invoke("run", "fig3_critical", "--no-recording", "--no-certificates", "--out", tmp_path / "b")
+    assert beside.exit_code == 0 and "config: fig3_critical.yaml" in beside.stderr
+    builtin = invoke("run", "fig5_small_gains", "--no-recording", "--no-certificates", "--set", "sim.duration=0.1",
+                     "--out", tmp_path / "c")
+    assert builtin.exit_code == 0 and "config: configs/fig5_small_gains.yaml" in builtin.stderr  # init copied it too
+    (tmp_path / "configs" / "fig5_small_gains.yaml").unlink()
+    gone = invoke("run", "fig5_small_gains", "--no-recording", "--no-certificates", "--set", "sim.duration=0.1",
+                  "--out", tmp_path / "d")
+    assert gone.exit_code == 0 and "config: the built-in fig5_small_gains" in gone.stderr
 
 
 def test_init_refuses_a_folder_that_holds_any_file_it_would_write(tmp_path):

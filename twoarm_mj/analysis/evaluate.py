@@ -26,7 +26,9 @@ from twoarm_mj.laws import builtin_laws
 from twoarm_mj.loop.result import RunResult
 from twoarm_mj.loop.trace import Trace
 
-__all__ = ["Evaluation", "evaluate", "sample_rows", "MAX_SAMPLES"]
+__all__ = ["Evaluation", "evaluate", "sample_rows", "MAX_SAMPLES", "NOT_ASKED"]
+
+NOT_ASKED = "not computed (asked for without them)"  # a run's stability reason: not applied: NOT_ASKED
 
 MAX_SAMPLES = 100_000  # rows of a series the recording keeps; longer runs are decimated evenly
 
@@ -60,7 +62,7 @@ def evaluate(result: RunResult, *, certificates: bool = True) -> Evaluation:
     cfg, tr = result.config, result.trace
     n, keep = len(tr), sample_rows(len(tr))
     if not certificates:
-        cert = Certificates(None, None, "not computed (asked for without them)")
+        cert = Certificates(None, None, NOT_ASKED)
     elif result.interrupted:  # nothing to check them against: save what ran without the wait
         cert = Certificates(None, None, "not computed: the run was interrupted")
     else:

@@ -33,7 +33,7 @@ def run(
         from twoarm_mj.io.bundled import resolve
         from twoarm_mj.model.loading import load_config
 
-        path = resolve(config, "configs", "CONFIG")
+        path = resolve(config, "configs", "CONFIG", say)
         cfg = load_config(path, sets or [])
         target = out_dir if out_dir is not None else run_folder(Path("runs"), path, sets or [])
         sim = Simulation(cfg)
@@ -122,9 +122,10 @@ def analyze(
     and whether the physics kept them."""
 
     def body() -> None:
-        from twoarm_mj.analysis.evaluate import evaluate
+        from twoarm_mj.analysis.evaluate import NOT_ASKED, evaluate
         from twoarm_mj.analysis.lyapunov import gain_constants
         from twoarm_mj.io.rundir import read_run, run_folder, run_or_reuse
+        from twoarm_mj.loop.divergence import Divergence
         from twoarm_mj.loop.result import RunResult
         from twoarm_mj.model.loading import load_config
 
@@ -133,15 +134,19 @@ def analyze(
         if target.is_dir():
             stored = read_run(target)
         else:
-            path = resolve(target, "configs", "TARGET")
+            path = resolve(target, "configs", "TARGET", say)
             cfg = load_config(path, sets or [])
             # the constants of the test, from the gains alone, before any simulation
             print_constants(gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp]))
             stored, reused = run_or_reuse(cfg, run_folder(runs_dir, path, sets or []), force=force)
             out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
-        stab = stored.summary.stability
-        if not stab or "paper" not in stab and stab.get("applies") is not False:  # from an older version
-            stab = evaluate(RunResult(stored.config, stored.trace, None, stored.summary.wall_time)).stability
+        stab, summ = stored.summary.stability, stored.summary
+        # a run made --no-certificates (or by an older version): its config's certificates now,
+        # checked against its trace (they come from the config alone; the run is not repeated)
+        if not stab or stab.get("reason") == f"not applied: {NOT_ASKED}" or \
+                "paper" not in stab and stab.get("applies") is not False:
+            stopped = Divergence(summ.diverged_at, summ.steps - 1, summ.reason) if summ.verdict == "diverged" else None
+            stab = evaluate(RunResult(stored.config, stored.trace, stopped, summ.wall_time)).stability
         print_summary(stored.summary, stored.path)
         print_stability(stab)
 

@@ -49,7 +49,7 @@ def sweep(
             raise ConfigError(["--resume and --force: give one (continue the sweep, or start it afresh)"])
         from twoarm_mj.io.bundled import resolve
 
-        sweep_file = resolve(sweep_arg, "sweeps", "SWEEP")
+        sweep_file = resolve(sweep_arg, "sweeps", "SWEEP", say)
         target = out_dir if out_dir is not None else Path("sweeps") / sweep_file.stem
         sw = Sweep(sweep_file, target)  # every point validated before anything is written
         if engine is Engine.dask:

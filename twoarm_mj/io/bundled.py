@@ -3,8 +3,8 @@
 A wheel carries the repository's ``configs/``, ``sweeps/`` and ``examples/`` inside the package
 (``twoarm_mj/bundled/``, see ``pyproject.toml``); a checkout finds them at its top. So after a
 plain ``pip install``, in an empty folder, ``twoarm-mj run fig3_critical`` runs the paper's
-Fig. 3 and ``twoarm-mj sweep gains`` the gain sweep. A path that exists always wins over a
-built-in name: a user's own ``fig3_critical.yaml`` beside them is theirs.
+Fig. 3 and ``twoarm-mj sweep gains`` the gain sweep. A user's own copy wins over a built-in
+name: ``fig3_critical.yaml`` or ``configs/fig3_critical.yaml`` in the current folder is theirs.
 """
 
 from __future__ import annotations
@@ -38,17 +38,36 @@ def names(folder: str) -> list[str]:
         return []
 
 
-def resolve(arg: Path, folder: str, what: str) -> Path:
-    """``arg`` itself when it exists or is a path with a folder in it (its loading then reports
-    what is wrong with it), else the built-in ``folder/<arg>.yaml`` when ``arg`` is a bare name
-    (``fig3_critical`` or ``fig3_critical.yaml``); ConfigError naming ``what`` and the built-in
-    names when it is neither."""
+def resolve(arg: Path, folder: str, what: str, say=None) -> Path:
+    """The file that ``arg`` names.
+
+    A path to a file is itself (a path with a folder in it, too: its loading reports what is
+    wrong). A bare name (``fig3_critical`` or ``fig3_critical.yaml``) is, in this order,
+    ``<name>.yaml`` in the current folder, ``<folder>/<name>.yaml`` there (where ``init`` puts
+    its copies and ``figures`` reads them), then the built-in one; ``say``, if given, is told
+    which it became. A folder named like a built-in does not shadow it (``sweep gains --out
+    gains`` made one). ConfigError naming ``what`` and the built-in names when nothing matches.
+    """
     stem = arg.name[:-5] if arg.name.endswith(".yaml") else arg.name
-    builtin = arg.parent == Path(".") and stem in names(folder)
-    if arg.is_file() or (arg.exists() or arg.is_symlink()) and not builtin or arg.parent != Path("."):
-        return arg  # a file of that name wins; a folder does not (`sweep gains --out gains` made one)
-    if builtin:
+    known = stem in names(folder)
+    if arg.is_file() or arg.is_symlink():
+        return arg
+    if arg.parent != Path("."):
+        if not arg.exists() and known:
+            raise ConfigError([f"{what}: '{arg}' does not exist; '{stem}' is also a built-in name: give it "
+                               f"without a folder (twoarm-mj list names them all)"])
+        return arg
+    for local in (Path(f"{stem}.yaml"), Path(folder) / f"{stem}.yaml"):
+        if local.is_file():
+            if say is not None and local != arg:
+                say(f"{what.lower()}: {local}")
+            return local
+    if known:
+        if say is not None:
+            say(f"{what.lower()}: the built-in {stem} ({bundled(folder) / f'{stem}.yaml'})")
         return bundled(folder) / f"{stem}.yaml"
+    if arg.exists():
+        return arg  # a folder of that name: its loading says what is wrong
     raise ConfigError([f"{what}: '{arg}' does not exist and is not a built-in name; built-in: "
                        f"{', '.join(names(folder)) or 'none'}"])
 
