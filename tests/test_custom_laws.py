@@ -134,6 +134,23 @@ def test_a_non_finite_torque_is_a_divergence_naming_the_law():
     result = simulate(load_config(None, ["follower.law=user_laws:NonFiniteAfter", "sim.duration=0.2"]))
     assert result.divergence is not None and abs(result.divergence.time - 0.05) < 1e-9
     assert "non-finite torque" in result.divergence.reason and "user_laws:NonFiniteAfter" in result.divergence.reason
+    assert "leader.law" not in result.divergence.reason  # the leader's law gave finite torques: it is not blamed
+
+
+def test_a_non_finite_torque_names_the_law_or_laws_that_gave_it():
+    from twoarm_mj.loop.divergence import Code, check, reason
+
+    cfg = load_config(None, ["follower.law=user_laws:NonFiniteAfter"])
+    ok, nan = np.zeros(3), np.array([0.0, np.nan, 0.0])
+    args = (np.zeros(6), np.zeros(6), np.zeros(3))
+    limits = (1.0, 1.0, 1e3, 1e3, 1e-3)
+    codes = {who: check(*args, *taus, *limits) for who, taus in
+             {"leader": (nan, ok), "follower": (ok, nan), "both": (nan, nan), "neither": (ok, ok)}.items()}
+    assert codes["neither"] == (0, 0.0) and {c for c, _ in codes.values() if c} == {Code.BAD_TORQUE}
+    texts = {who: reason(code, value, cfg) for who, (code, value) in codes.items() if code}
+    assert "leader.law computed_torque" in texts["leader"] and "follower.law" not in texts["leader"]
+    assert "follower.law user_laws:NonFiniteAfter" in texts["follower"] and "leader.law" not in texts["follower"]
+    assert "leader.law computed_torque and follower.law user_laws:NonFiniteAfter" in texts["both"]
 
 
 def test_an_exception_in_a_law_exits_1_naming_the_law_the_step_and_the_line(tmp_path):

@@ -62,9 +62,10 @@ def reason(code: int, value: float, cfg) -> str:
         what = "near-singular" if code == Code.NEAR_SINGULAR else "crossed a singularity since the start"
         return (f"follower Jacobian {what}: det(J_a)/(l1 l2) = {value:.3g} (tolerance "
                 f"sim.singular_tolerance = {sim.singular_tolerance:g})")
-    if code == Code.BAD_TORQUE:
-        return (f"non-finite torque from a control law (leader.law {cfg.leader.law}, follower.law "
-                f"{cfg.follower.law}; e.g. a singular matrix)")
+    if code == Code.BAD_TORQUE:  # value: 1 the leader's law, 2 the follower's, 3 both
+        laws = [f"{arm}.law {getattr(cfg, arm).law}" for bit, arm in ((1, "leader"), (2, "follower"))
+                if int(value) & bit or not int(value) & 3]
+        return f"non-finite torque from {' and '.join(laws)} (e.g. a singular matrix)"
     if code == Code.MUJOCO_WARNING:  # the callers give MuJoCo's own text first
         return "MuJoCo warning (bad qpos, qvel, qacc or ctrl)"
     raise ValueError(f"unknown divergence code {code}")
@@ -82,8 +83,9 @@ def check(qpos, qvel, F, tau_b, tau_a, det: float, det0: float, vmax: float, fma
         return Code.FORCE, float(force)
     if abs(det) < det_tol or det * det0 < 0:
         return (Code.NEAR_SINGULAR if abs(det) < det_tol else Code.CROSSED), float(det)
-    if not (math.isfinite(tau_b.sum()) and math.isfinite(tau_a.sum())):
-        return Code.BAD_TORQUE, 0.0
+    bad = (not math.isfinite(tau_b.sum())) + 2 * (not math.isfinite(tau_a.sum()))  # which law
+    if bad:
+        return Code.BAD_TORQUE, float(bad)
     return 0, 0.0
 
 
