@@ -78,6 +78,7 @@ def test_analyze_says_which_parts_apply_to_a_law_of_your_own(tmp_path):
     assert res.exit_code == 0, res.output
     assert "the semidefinite certificate" in res.stdout and "the paper's test" in res.stdout
     assert "along this run" not in res.stdout, "the along-run diagnostic needs a built-in law's closed loop"
+    assert "whatever the law: for a law of your own they only split the error system" in res.stdout
     res = runner.invoke(cli.app, ["analyze", "examples/integral_force.yaml", "--runs", str(tmp_path),
                                   "--set", "sim.duration=0.5"])
     assert res.exit_code == 0, res.output

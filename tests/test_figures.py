@@ -235,6 +235,21 @@ def test_the_run_figures_texts_neither_overlap_nor_leave_the_figure(tmp_path):
         assert not _outside(fig, boxes), stem
 
 
+def test_a_law_of_your_own_is_titled_by_its_params_and_a_long_title_wraps_inside_the_figure(tmp_path, root):
+    from twoarm_mj import load_config, simulate
+
+    cfg = load_config(root / "examples/impedance_follower.yaml", ["sim.duration=0.3"])
+    result = simulate(cfg)
+    fig = run_figure(result.trace, summarize(result), cfg, "impedance_follower")
+    title = fig.get_suptitle()
+    follower = [line for line in title.splitlines() if line.startswith("follower")][0]
+    assert "ImpedanceFollower" in follower and "stiffness [1000, 1000, 100]" in title and "damping" in title
+    assert "K_p" not in follower and "K_p 900, K_d 60" in title  # the leader's built-in law keeps its gains
+    save(fig, tmp_path / "own.png")
+    boxes = _texts(fig)
+    assert not _overlaps(boxes) and not _panels_overlapping_texts(fig, boxes) and not _outside(fig, boxes)
+
+
 def test_the_overlap_checks_see_panels_packed_too_close(tmp_path):
     # the checks above are only worth something if they fail on a bad layout: pack the panels
     fig = _compare(tmp_path)

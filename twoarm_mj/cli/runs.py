@@ -124,6 +124,7 @@ def analyze(
     def body() -> None:
         from twoarm_mj.analysis.evaluate import NOT_ASKED, evaluate
         from twoarm_mj.analysis.lyapunov import gain_constants
+        from twoarm_mj.laws import builtin_laws
         from twoarm_mj.io.rundir import read_run, run_folder, run_or_reuse
         from twoarm_mj.loop.divergence import Divergence
         from twoarm_mj.loop.result import RunResult
@@ -138,6 +139,10 @@ def analyze(
             cfg = load_config(path, sets or [])
             # the constants of the test, from the gains alone, before any simulation
             print_constants(gain_constants([*cfg.leader.kd, *cfg.follower.kd], [*cfg.leader.kp, *cfg.follower.kp]))
+            if not builtin_laws(cfg):
+                out.print("(C and G are the config's kp and kd whatever the law: for a law of your own they only split "
+                          "the error system, X'' + C X' + G X = Q, and Q, measured on the physics, carries the rest)",
+                          markup=False, highlight=False)
             stored, reused = run_or_reuse(cfg, run_folder(runs_dir, path, sets or []), force=force)
             out.print(f"run: {'reused' if reused else 'simulated'} {stored.path}", markup=False, highlight=False)
         stab, summ = stored.summary.stability, stored.summary

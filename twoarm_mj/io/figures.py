@@ -13,6 +13,8 @@ work headless.
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -40,14 +42,24 @@ ERROR_LABEL = "position error [mm]"
 _X, _Y, _FY = "#1f77b4", "#ff7f0e", "#2ca02c"  # x (and F_x), y, F_y
 _READ = {"x": "#8fc1e8", "y": "#9bd98f"}  # the controllers' reading of F_x, F_y: lighter shades
 _RATIOS = [1.15, 1.0, 0.85]  # forces, motion, error
+TITLE_WIDTH = 90  # characters of a plot.png title line
 
 
 def _gains(cfg: Config) -> str:
+    """Each arm's gains: K_p and K_d for a built-in law, the params of a law of your own."""
     def fmt(v):
+        if not (isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) for x in v)):
+            return f"{v:g}" if isinstance(v, (int, float)) else str(v)
         return f"{v[0]:g}" if len(set(v)) == 1 else "[" + ", ".join(f"{x:g}" for x in v) + "]"
 
-    return (f"leader K_p {fmt(cfg.leader.kp)}, K_d {fmt(cfg.leader.kd)}; follower ({cfg.follower.law}) "
-            f"K_p {fmt(cfg.follower.kp)}, K_d {fmt(cfg.follower.kd)}")
+    def arm(name: str) -> str:
+        section = getattr(cfg, name)
+        law = f" ({section.law})" if name == "follower" or ":" in section.law else ""
+        if ":" not in section.law:
+            return f"{name}{law} K_p {fmt(section.kp)}, K_d {fmt(section.kd)}"
+        return f"{name}{law}" + "".join(f", {k} {fmt(v)}" for k, v in section.params.items())
+
+    return f"{arm('leader')}; {arm('follower')}"
 
 
 def _sensor(cfg: Config) -> str:
@@ -180,7 +192,10 @@ def run_figure(trace: Trace, summary: Summary, cfg: Config, title: str) -> Figur
     _legend_above(ax_e, handles[nf + 4:], "position error of the object centre, actual - desired")
     _zoom(ax_f, handles[:nf], c, summary)
     sensor = _sensor(cfg)
-    head = fig.suptitle(f"{title}\n{_gains(cfg)}" + (f"\n{sensor}" if sensor else ""), fontsize="medium")
+    gains = _gains(cfg)
+    if len(gains) > TITLE_WIDTH:  # a line per arm, and a long list of params wrapped: 800 px hold ~95 characters
+        gains = "\n".join(textwrap.fill(part, TITLE_WIDTH) for part in gains.split("; "))
+    head = fig.suptitle(f"{title}\n{gains}" + (f"\n{sensor}" if sensor else ""), fontsize="medium")
     _lay_out(fig, [[[ax_f]], [[ax_m, ax_y]], [[ax_e]]], _RATIOS, head)
     return fig
 
