@@ -178,6 +178,24 @@ def test_messages_speak_the_testbeds_words(tmp_path):
     assert "valid tuple" not in result.output and "Input should" not in result.output
 
 
+@pytest.mark.parametrize("body, line", [
+    ({"grid": {"follower.kp": [1, 2]}, "chunk": 0}, "error: sweep.chunk: got 0; must be greater than 0"),
+    ({"gird": {"follower.kp": [1, 2]}}, "error: sweep.gird: unknown key (did you mean 'grid'?); allowed here: base,"),
+    ({"grid": {"follower.kp": [1, 2]}, "random": {"samples": 2, "axes": {}, "sed": 1}},
+     "error: sweep.random.sed: unknown key (did you mean 'seed'?); allowed here: samples, seed, axes"),
+    ({"grid": {"follower.kp": [1, 2]}, "refine": {"start": 4}}, "error: sweep: refine needs a grid of exactly two axes"),
+    ({"grid": {"follower.kp": [1, 2]}, "base": "nothere.yaml"}, "error: sweep.base: got 'nothere.yaml'; no such file"),
+    ({"grid": {"follower.kp": [1, 2]}, "base": None}, "error: sweep.base: missing, and required"),
+])
+def test_a_sweep_files_mistakes_are_named_as_a_configs_are(tmp_path, body, line):
+    spec = {"base": str(ROOT / "configs/fig3_critical.yaml"), **body}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({k: v for k, v in spec.items() if v is not None}))
+    result = invoke("sweep", tmp_path / "s.yaml", "--out", tmp_path / "o")
+    assert result.exit_code == 2 and not (tmp_path / "o").exists()
+    assert any(out.startswith(line) for out in result.output.splitlines()), result.output
+    assert "Input should" not in result.output and "sweep sweep" not in result.output
+
+
 def test_a_sweep_reports_each_problem_once_not_once_per_point(tmp_path):
     sweep = tmp_path / "s.yaml"
     sweep.write_text(yaml.safe_dump({"base": str(ROOT / "configs/fig3_critical.yaml"),

@@ -13,7 +13,7 @@ from pydantic import BaseModel, ValidationError
 from twoarm_mj.errors import short_repr as _short
 from twoarm_mj.model.config import Config, DisturbanceConfig
 
-__all__ = ["describe"]
+__all__ = ["describe", "suggest"]
 
 
 def describe(exc: ValidationError) -> list[str]:
@@ -25,7 +25,7 @@ def describe(exc: ValidationError) -> list[str]:
         loc = [p for i, p in enumerate(raw) if not (i and raw[i - 1].isdigit() and p in _TAGS)]
         if err["type"] == "extra_forbidden":
             allowed = _keys_at(raw[:-1])
-            hint = _suggest(loc[-1], allowed)
+            hint = suggest(loc[-1], allowed)
             lines.append(f"{'.'.join(loc)}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
                          + f"; allowed here: {', '.join(allowed)}")
             continue
@@ -82,7 +82,7 @@ def _keys_at(loc: list[str]) -> list[str]:
 _NUMBERS = {2: "two", 3: "three", 4: "four"}
 
 
-def _suggest(word: str, allowed: list[str]) -> list[str]:
+def suggest(word: str, allowed: list[str]) -> list[str]:
     """The allowed key the user probably meant: one the word starts with or that starts with it
     (``simulation`` -> ``sim``), else the closest spelling."""
     lowered = word.lower()

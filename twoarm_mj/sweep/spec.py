@@ -33,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from twoarm_mj.errors import ConfigError, short_repr
 from twoarm_mj.model.config import Integrator
 from twoarm_mj.model.loading import config_reference, read_yaml_file
+from twoarm_mj.model.messages import suggest
 
 __all__ = ["axis_column", "axis_unit", "check_columns", "SweepSpec", "RandomSpec", "RefineSpec", "load_sweep", "MAX_POINTS"]
 
@@ -149,16 +150,28 @@ def load_sweep(path: str | Path) -> SweepSpec:
     try:
         return SweepSpec.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError([f"sweep {line}" for line in _describe_sweep(exc)]) from None
+        raise ConfigError(_describe_sweep(exc)) from None
+
+
+_MODELS = {"random": RandomSpec, "refine": RefineSpec}  # the sweep file's nested sections
 
 
 def _describe_sweep(exc: ValidationError) -> list[str]:
+    """One line per problem, as the config's (model/messages.py): key, value got, what is allowed."""
     lines = []
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "sweep"
-        msg = err["msg"].removeprefix("Value error, ")
+        loc = [str(p) for p in err["loc"]]
+        field = ".".join(["sweep", *loc])
+        msg = err["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
         if err["type"] == "extra_forbidden":
-            msg = f"unknown key; allowed: {', '.join(SweepSpec.model_fields)}"
-        lines.append(f"{loc}: {msg}")
+            allowed = list((_MODELS.get(loc[0]) if len(loc) > 1 else SweepSpec).model_fields)
+            hint = suggest(loc[-1], allowed)
+            lines.append(f"{field}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+                         + f"; allowed here: {', '.join(allowed)}")
+            continue
+        if err["type"] == "missing":
+            msg = "missing, and required"
+        value = err.get("input")
+        got = "" if isinstance(value, dict) or err["type"] == "missing" else f"got {short_repr(value)}; "
+        lines.append(f"{field}: {got}{msg}")
     return lines
-
