@@ -17,7 +17,7 @@ def run(
         "YAML config, e.g. configs/fig3_critical.yaml, or a built-in name: fig3_critical (see `twoarm-mj list`)")),
     out_dir: Optional[Path] = typer.Option(None, "--out", help=(
         "run folder [default: runs/<config stem>/, or runs/<config stem>-<hash of the --set overrides>/]")),
-    sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
+    sets: Optional[List[str]] = typer.Option(None, "--set", metavar="KEY=VALUE", help="override a key: --set follower.law=decoupled (repeatable; YAML values)"),
     no_recording: bool = typer.Option(False, "--no-recording", help="skip recording.rrd"),
     no_certificates: bool = typer.Option(False, "--no-certificates", help=(
         "skip the stability certificates (0.3-2 s; summary.json then says they were not computed)")),
@@ -61,7 +61,7 @@ def figures(
     runs_dir: Path = typer.Option(Path("runs"), "--runs", help="run folders to reuse or write"),
     configs_dir: Optional[Path] = typer.Option(None, "--configs", help=(
         "folder holding the paper's fig*.yaml [default: configs/ when it holds them, else the built-in ones]")),
-    sets: Optional[List[str]] = typer.Option(None, "--set", help=(
+    sets: Optional[List[str]] = typer.Option(None, "--set", metavar="KEY=VALUE", help=(
         "override a key of all four configs, e.g. a law of your own (repeatable)")),
     force: bool = typer.Option(False, "--force", help="replace run folders that hold other runs"),
 ) -> None:
@@ -115,7 +115,7 @@ def figures(
 def analyze(
     target: Path = typer.Argument(..., help="a config (.yaml) or a run folder"),
     runs_dir: Path = typer.Option(Path("runs"), "--runs", help="where a config's run is reused or written"),
-    sets: Optional[List[str]] = typer.Option(None, "--set", help="override a key of the config (repeatable)"),
+    sets: Optional[List[str]] = typer.Option(None, "--set", metavar="KEY=VALUE", help="override a key of the config (repeatable)"),
     force: bool = typer.Option(False, "--force", help="replace a run folder that holds another run"),
 ) -> None:
     """The stability certificates of a run's config (the paper's test, sound; a semidefinite one)

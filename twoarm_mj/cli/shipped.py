@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import typer
@@ -18,7 +19,8 @@ def list_shipped() -> None:
     for folder in FOLDERS:
         shown = names(folder)
         out.print(f"{folder} ({bundled(folder)}):", markup=False, highlight=False)
-        out.print("  " + (", ".join(shown) or "none"), markup=False, highlight=False)
+        for line in textwrap.wrap(", ".join(shown) or "none", width=88, initial_indent="  ", subsequent_indent="  "):
+            out.print(line, markup=False, highlight=False, soft_wrap=True)
     out.print("e.g. twoarm-mj run fig3_critical; twoarm-mj sweep gains; twoarm-mj init DIR copies them out",
               markup=False, highlight=False)
 
@@ -31,6 +33,8 @@ def init(target: Path = typer.Argument(Path("."), help="folder to copy into (mad
         from twoarm_mj.io.bundled import init_folder
 
         init_folder(target, say=say)
-        say(f"next: cd {target} && twoarm-mj run examples/impedance_follower.yaml")
+        here = target.resolve() == Path.cwd().resolve()
+        say(f"next: {'' if here else f'cd {target} && '}twoarm-mj run fig3_critical (the copy in configs/); "
+            "twoarm-mj run examples/impedance_follower.yaml")
 
     guard(body)

@@ -127,8 +127,8 @@ class Sweep:
             finished = list(range(len(self.chunks)))  # a refinement's chunks mix points: all must match
         new = self.fingerprint()
         if has_chunks and not resume:
-            raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it "
-                               "or choose another folder"])
+            raise ConfigError([f"--out: '{self.out}' already holds a sweep; pass --resume to continue it, "
+                               "--force to start it afresh, or choose another folder"])
         if has_chunks:
             spec_file, print_file = self.out / "sweep.yaml", self.out / "fingerprint.json"
             stored = load_yaml(spec_file.read_text()) if spec_file.is_file() else None
