@@ -170,3 +170,18 @@ def test_analyze_computes_the_certificates_a_run_was_made_without(tmp_path, root
            "--no-certificates")
     res = invoke("analyze", tmp_path / "fig5")
     assert res.exit_code == 0 and "diverged" in res.stdout and "asked for without them" not in res.stdout
+
+
+def test_analyze_of_an_interrupted_run_made_without_certificates_checks_nothing(tmp_path, root):
+    from twoarm_mj.io.rundir import RunFolder
+    from twoarm_mj.loop import Simulation
+    from twoarm_mj.model.loading import load_config
+
+    sim = Simulation(load_config(root / "configs/fig3_critical.yaml", ["sim.duration=100"]))
+    calls = []
+    with RunFolder(tmp_path / "cut", force=False, recording=False, certificates=False) as folder:
+        folder.finish(sim.run(stop_requested=lambda: calls.append(1) or len(calls) > 1))  # Ctrl-C, 2nd window
+    assert json.loads((tmp_path / "cut" / "summary.json").read_text())["verdict"] == "interrupted"
+    res = invoke("analyze", tmp_path / "cut")
+    assert res.exit_code == 0, res.output
+    assert "not computed: the run was interrupted" in res.stdout

@@ -186,6 +186,10 @@ def test_messages_speak_the_testbeds_words(tmp_path):
     ({"grid": {"follower.kp": [1, 2]}, "refine": {"start": 4}}, "error: sweep: refine needs a grid of exactly two axes"),
     ({"grid": {"follower.kp": [1, 2]}, "base": "nothere.yaml"}, "error: sweep.base: got 'nothere.yaml'; no such file"),
     ({"grid": {"follower.kp": [1, 2]}, "base": None}, "error: sweep.base: missing, and required"),
+    ({"random": {"samples": 2, "axes": {"follower.kp": {"choice": []}}}},
+     "error: sweep.random.axes: follower.kp: choice needs at least one value"),
+    ({"grid": {"follower.kp": [1, 2]}, "set": "x=1"}, "error: sweep.set: got 'x=1'; must be a list"),
+    ({"grid": {"follower.kp": [1, 2]}, "refine": 4}, "error: sweep.refine: got 4; must be a mapping with keys start"),
 ])
 def test_a_sweep_files_mistakes_are_named_as_a_configs_are(tmp_path, body, line):
     spec = {"base": str(ROOT / "configs/fig3_critical.yaml"), **body}
@@ -244,3 +248,15 @@ def test_a_folder_named_like_a_built_in_does_not_shadow_it_but_a_file_does(tmp_p
     (tmp_path / "fig3_critical.yaml").write_text("sim: {duration: 0.1}\n")
     assert resolve(Path("fig3_critical.yaml"), "configs", "CONFIG") == Path("fig3_critical.yaml")
     assert resolve(Path("sub/none.yaml"), "configs", "CONFIG") == Path("sub/none.yaml")  # its loading reports it
+
+
+def test_figures_finds_each_paper_config_as_run_does_so_its_runs_are_reused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert invoke("init", ".").exit_code == 0
+    (tmp_path / "fig3_critical.yaml").write_text(  # the user's own, beside init's copy: run and figures take it
+        (tmp_path / "configs" / "fig3_critical.yaml").read_text().replace("duration: 3.0", "duration: 0.4"))
+    assert invoke("run", "fig3_critical", "--no-recording").exit_code == 0
+    result = invoke("figures")
+    assert result.exit_code == 0, result.output
+    assert "fig3: fig3_critical.yaml" in result.stderr and "reused runs/fig3_critical" in result.stdout
+    assert load_config(tmp_path / "runs" / "fig3_critical" / "config.yaml").sim.duration == 0.4

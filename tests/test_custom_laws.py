@@ -138,7 +138,7 @@ def test_a_non_finite_torque_is_a_divergence_naming_the_law():
     assert "leader.law" not in result.divergence.reason  # the leader's law gave finite torques: it is not blamed
 
 
-def test_a_non_finite_torque_names_the_law_or_laws_that_gave_it():
+def test_a_non_finite_torque_names_the_law_that_gave_it_the_leaders_first():
     from twoarm_mj.loop.divergence import Code, check, reason
 
     cfg = load_config(None, ["follower.law=user_laws:NonFiniteAfter"])
@@ -151,7 +151,7 @@ def test_a_non_finite_torque_names_the_law_or_laws_that_gave_it():
     texts = {who: reason(code, value, cfg) for who, (code, value) in codes.items() if code}
     assert "leader.law computed_torque" in texts["leader"] and "follower.law" not in texts["leader"]
     assert "follower.law user_laws:NonFiniteAfter" in texts["follower"] and "leader.law" not in texts["follower"]
-    assert "leader.law computed_torque and follower.law user_laws:NonFiniteAfter" in texts["both"]
+    assert texts["both"] == texts["leader"]  # a follower law may pass the leader's torque on (decoupled does)
 
 
 def test_an_exception_in_a_law_exits_1_naming_the_law_the_step_and_the_line(tmp_path):

@@ -248,6 +248,14 @@ def test_a_law_of_your_own_is_titled_by_its_params_and_a_long_title_wraps_inside
     save(fig, tmp_path / "own.png")
     boxes = _texts(fig)
     assert not _overlaps(boxes) and not _panels_overlapping_texts(fig, boxes) and not _outside(fig, boxes)
+    # a lookup table, a flag and a text as params: cut short, the panels stay clear of the title
+    params = {"table": list(range(2000)), "flag": True, "note": "a; b" * 50, "more": {"x": [1, 2]}}
+    odd = cfg.model_copy(update={"follower": cfg.follower.model_copy(update={"params": params})})
+    fig = run_figure(result.trace, summarize(result), odd, "odd")
+    assert "flag True" in fig.get_suptitle() and len(fig.get_suptitle().splitlines()) <= 5
+    save(fig, tmp_path / "odd.png")
+    boxes = _texts(fig)
+    assert not _overlaps(boxes) and not _panels_overlapping_texts(fig, boxes) and not _outside(fig, boxes)
 
 
 def test_the_overlap_checks_see_panels_packed_too_close(tmp_path):

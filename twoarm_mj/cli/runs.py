@@ -60,7 +60,7 @@ def figures(
     out_dir: Path = typer.Option(Path("figures"), "--out", help="where the PNGs go"),
     runs_dir: Path = typer.Option(Path("runs"), "--runs", help="run folders to reuse or write"),
     configs_dir: Optional[Path] = typer.Option(None, "--configs", help=(
-        "folder holding the paper's fig*.yaml [default: configs/ when it holds them, else the built-in ones]")),
+        "folder holding the paper's fig*.yaml [default: each found by its name, as run NAME finds it]")),
     sets: Optional[List[str]] = typer.Option(None, "--set", metavar="KEY=VALUE", help=(
         "override a key of all four configs, e.g. a law of your own (repeatable)")),
     force: bool = typer.Option(False, "--force", help="replace run folders that hold other runs"),
@@ -74,18 +74,18 @@ def figures(
         from twoarm_mj.io.safety import Interrupts, locked
         from twoarm_mj.model.loading import load_config
 
-        from twoarm_mj.io.bundled import bundled
+        from twoarm_mj.io.bundled import bundled, resolve
 
-        folder = configs_dir
-        if folder is None:
-            local = Path("configs")
-            folder = local if all((local / f"{stem}.yaml").is_file() for stem, _ in PAPER_FIGURES.values()) \
-                else bundled("configs")
-        paths = {key: folder / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
-        missing = [f"--configs: '{p}' does not exist (run from the repository root or pass --configs)"
-                   for p in paths.values() if not p.is_file()]
+        if configs_dir is None:  # each found by its name, as `run NAME` finds it: the user's copy first
+            paths = {key: resolve(Path(stem), "configs", "CONFIG") for key, (stem, _) in PAPER_FIGURES.items()}
+        else:
+            paths = {key: configs_dir / f"{stem}.yaml" for key, (stem, _) in PAPER_FIGURES.items()}
+        missing = [f"--configs: '{p}' does not exist" for p in paths.values() if not p.is_file()]
         if missing:
             raise ConfigError(missing)
+        for key, path in paths.items():
+            if configs_dir is None and not path.resolve().is_relative_to(bundled("configs").resolve()):
+                say(f"{key}: {path}")
         names = [f"{key}.png" for key in PAPER_FIGURES] + ["compare.png"]
         configs = {key: load_config(paths[key], sets or []) for key in PAPER_FIGURES}  # all checked first
         check_overwritable(out_dir, "figures", names)  # before any simulation
@@ -151,7 +151,8 @@ def analyze(
         if not stab or stab.get("reason") == f"not applied: {NOT_ASKED}" or \
                 "paper" not in stab and stab.get("applies") is not False:
             stopped = Divergence(summ.diverged_at, summ.steps - 1, summ.reason) if summ.verdict == "diverged" else None
-            stab = evaluate(RunResult(stored.config, stored.trace, stopped, summ.wall_time)).stability
+            stab = evaluate(RunResult(stored.config, stored.trace, stopped, summ.wall_time,
+                                      interrupted=summ.verdict == "interrupted")).stability
         print_summary(stored.summary, stored.path)
         print_stability(stab)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shlex
 import textwrap
 from pathlib import Path
 
@@ -34,7 +35,7 @@ def init(target: Path = typer.Argument(Path("."), help="folder to copy into (mad
 
         init_folder(target, say=say)
         here = target.resolve() == Path.cwd().resolve()
-        say(f"next: {'' if here else f'cd {target} && '}twoarm-mj run fig3_critical (the copy in configs/); "
+        say(f"next: {'' if here else f'cd {shlex.quote(str(target))} && '}twoarm-mj run fig3_critical (the copy in configs/); "
             "twoarm-mj run examples/impedance_follower.yaml")
 
     guard(body)

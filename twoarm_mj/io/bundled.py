@@ -50,15 +50,15 @@ def resolve(arg: Path, folder: str, what: str, say=None) -> Path:
     """
     stem = arg.name[:-5] if arg.name.endswith(".yaml") else arg.name
     known = stem in names(folder)
-    if arg.is_file() or arg.is_symlink():
-        return arg
+    if arg.is_file() or arg.is_symlink() and not arg.exists():
+        return arg  # a file, or a dangling link (its loading says so)
     if arg.parent != Path("."):
         if not arg.exists() and known:
             raise ConfigError([f"{what}: '{arg}' does not exist; '{stem}' is also a built-in name: give it "
                                f"without a folder (twoarm-mj list names them all)"])
         return arg
     for local in (Path(f"{stem}.yaml"), Path(folder) / f"{stem}.yaml"):
-        if local.is_file():
+        if local.is_file() or local.is_symlink() and not local.exists():  # a dangling link: reported, not skipped
             if say is not None and local != arg:
                 say(f"{what.lower()}: {local}")
             return local

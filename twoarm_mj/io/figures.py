@@ -20,6 +20,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from twoarm_mj.analysis.metrics import POSITION_BAND, Summary
+from twoarm_mj.errors import short_repr
 from twoarm_mj.io.figure_layout import _gc_paused, _InView, _lay_out, save
 from twoarm_mj.loop.trace import Trace
 from twoarm_mj.model.config import Config
@@ -47,10 +48,13 @@ TITLE_WIDTH = 90  # characters of a plot.png title line
 
 def _gains(cfg: Config) -> str:
     """Each arm's gains: K_p and K_d for a built-in law, the params of a law of your own."""
-    def fmt(v):
-        if not (isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) for x in v)):
-            return f"{v:g}" if isinstance(v, (int, float)) else str(v)
-        return f"{v[0]:g}" if len(set(v)) == 1 else "[" + ", ".join(f"{x:g}" for x in v) + "]"
+    def number(x) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    def fmt(v):  # a gain vector as "900" or "[1000, 1000, 100]"; anything else as short_repr gives it
+        if isinstance(v, (list, tuple)) and 0 < len(v) <= 6 and all(number(x) for x in v):
+            return f"{v[0]:g}" if len(set(v)) == 1 else "[" + ", ".join(f"{x:g}" for x in v) + "]"
+        return f"{v:g}" if number(v) else short_repr(v, 40).replace("; ", ", ")
 
     def arm(name: str) -> str:
         section = getattr(cfg, name)
@@ -193,8 +197,9 @@ def run_figure(trace: Trace, summary: Summary, cfg: Config, title: str) -> Figur
     _zoom(ax_f, handles[:nf], c, summary)
     sensor = _sensor(cfg)
     gains = _gains(cfg)
-    if len(gains) > TITLE_WIDTH:  # a line per arm, and a long list of params wrapped: 800 px hold ~95 characters
-        gains = "\n".join(textwrap.fill(part, TITLE_WIDTH) for part in gains.split("; "))
+    if len(gains) > TITLE_WIDTH:  # a line per arm, long params wrapped (800 px hold ~95 characters), 4 lines at most
+        lines = [line for part in gains.split("; ") for line in textwrap.wrap(part, TITLE_WIDTH)]
+        gains = "\n".join(lines[:4]) + (" ..." if len(lines) > 4 else "")
     head = fig.suptitle(f"{title}\n{gains}" + (f"\n{sensor}" if sensor else ""), fontsize="medium")
     _lay_out(fig, [[[ax_f]], [[ax_m, ax_y]], [[ax_e]]], _RATIOS, head)
     return fig

@@ -62,10 +62,9 @@ def reason(code: int, value: float, cfg) -> str:
         what = "near-singular" if code == Code.NEAR_SINGULAR else "crossed a singularity since the start"
         return (f"follower Jacobian {what}: det(J_a)/(l1 l2) = {value:.3g} (tolerance "
                 f"sim.singular_tolerance = {sim.singular_tolerance:g})")
-    if code == Code.BAD_TORQUE:  # value: 1 the leader's law, 2 the follower's, 3 both
-        laws = [f"{arm}.law {getattr(cfg, arm).law}" for bit, arm in ((1, "leader"), (2, "follower"))
-                if int(value) & bit or not int(value) & 3]
-        return f"non-finite torque from {' and '.join(laws)} (e.g. a singular matrix)"
+    if code == Code.BAD_TORQUE:  # value: 1 the leader's law, 2 the follower's
+        arm = "follower" if value == 2 else "leader"
+        return f"non-finite torque from {arm}.law {getattr(cfg, arm).law} (e.g. a singular matrix)"
     if code == Code.MUJOCO_WARNING:  # the callers give MuJoCo's own text first
         return "MuJoCo warning (bad qpos, qvel, qacc or ctrl)"
     raise ValueError(f"unknown divergence code {code}")
@@ -83,9 +82,10 @@ def check(qpos, qvel, F, tau_b, tau_a, det: float, det0: float, vmax: float, fma
         return Code.FORCE, float(force)
     if abs(det) < det_tol or det * det0 < 0:
         return (Code.NEAR_SINGULAR if abs(det) < det_tol else Code.CROSSED), float(det)
-    bad = (not math.isfinite(tau_b.sum())) + 2 * (not math.isfinite(tau_a.sum()))  # which law
-    if bad:
-        return Code.BAD_TORQUE, float(bad)
+    if not math.isfinite(tau_b.sum()):  # the leader's law (a follower law may pass its torque on)
+        return Code.BAD_TORQUE, 1.0
+    if not math.isfinite(tau_a.sum()):  # the follower's law
+        return Code.BAD_TORQUE, 2.0
     return 0, 0.0
 
 

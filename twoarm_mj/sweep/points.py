@@ -123,8 +123,9 @@ class PointConfigs:
         preset = [f"sim.integrator={spec.integrator.value}"] if spec.integrator is not None else []
         self.base_path = (Path(sweep_dir) / spec.base).resolve()
         if not self.base_path.is_file():
-            raise ConfigError([f"sweep.base: got {spec.base!r}; no such file (relative to the sweep file's folder: "
-                               f"{self.base_path})"])
+            what = "a folder, not a config file" if self.base_path.is_dir() else "no such file"
+            raise ConfigError([f"sweep.base: got {spec.base!r}; {what} ({self.base_path}; a relative base is "
+                               "taken from the sweep file's folder)"])
         self._resolved = pickle.dumps(resolve(self.base_path, [*spec.set, *preset]))  # YAML's dates too
         self.base = validate(pickle.loads(self._resolved))  # a bad base: its own errors
 

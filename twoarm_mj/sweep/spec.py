@@ -56,6 +56,8 @@ class RandomSpec(_Strict):
             if len(dist) != 1 or next(iter(dist)) not in ("uniform", "loguniform", "choice"):
                 raise ValueError(f"{key}: give one of uniform: [lo, hi], loguniform: [lo, hi], choice: [...]")
             kind, args = next(iter(dist.items()))
+            if kind == "choice" and not args:
+                raise ValueError(f"{key}: choice needs at least one value")
             if kind != "choice" and (len(args) != 2 or not args[0] < args[1]):
                 raise ValueError(f"{key}: {kind} needs [lo, hi] with lo < hi, got {short_repr(args)}")
             if kind == "loguniform" and args[0] <= 0:
@@ -171,6 +173,10 @@ def _describe_sweep(exc: ValidationError) -> list[str]:
             continue
         if err["type"] == "missing":
             msg = "missing, and required"
+        if err["type"] in ("tuple_type", "list_type"):
+            msg = "must be a list"
+        if err["type"] in ("model_type", "model_attributes_type", "dict_type") and loc and loc[-1] in _MODELS:
+            msg = f"must be a mapping with keys {', '.join(_MODELS[loc[-1]].model_fields)}"
         value = err.get("input")
         got = "" if isinstance(value, dict) or err["type"] == "missing" else f"got {short_repr(value)}; "
         lines.append(f"{field}: {got}{msg}")

@@ -225,10 +225,10 @@ int check(const mjModel* m, const mjData* d, tm_run* r, const step_t* s) {
     code = TM_FORCE; value = force;
   } else if (fabs(s->det) < P->det_tol || s->det * r->st.det0 < 0) {
     code = fabs(s->det) < P->det_tol ? TM_NEAR_SINGULAR : TM_CROSSED; value = s->det;
-  } else {
-    int bad_b = !isfinite(s->tau_b[0] + s->tau_b[1] + s->tau_b[2]);
-    int bad_a = !isfinite(s->tau_a[0] + s->tau_a[1] + s->tau_a[2]);
-    if (bad_b || bad_a) { code = TM_BAD_TORQUE; value = bad_b + 2 * bad_a; }  /* which law */
+  } else if (!isfinite(s->tau_b[0] + s->tau_b[1] + s->tau_b[2])) {
+    code = TM_BAD_TORQUE; value = 1.0;  /* the leader's law (a follower law may pass its torque on) */
+  } else if (!isfinite(s->tau_a[0] + s->tau_a[1] + s->tau_a[2])) {
+    code = TM_BAD_TORQUE; value = 2.0;  /* the follower's law */
   }
   if (code) { r->res.code = code; r->res.value = value; }
   return code;
