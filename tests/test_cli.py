@@ -170,6 +170,8 @@ def test_analyze_computes_the_certificates_a_run_was_made_without(tmp_path, root
            "--no-certificates")
     res = invoke("analyze", tmp_path / "fig5")
     assert res.exit_code == 0 and "diverged" in res.stdout and "asked for without them" not in res.stdout
+    refused = invoke("analyze", tmp_path / "fig5", "--set", "sim.duration=1")  # not silently ignored
+    assert refused.exit_code == 2 and "--set: a run folder's config is the one it ran" in refused.stderr
 
 
 def test_analyze_of_an_interrupted_run_made_without_certificates_checks_nothing(tmp_path, root):

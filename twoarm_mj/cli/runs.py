@@ -133,6 +133,9 @@ def analyze(
         from twoarm_mj.io.bundled import resolve
 
         if target.is_dir():
+            if sets:
+                raise ConfigError([f"--set: a run folder's config is the one it ran ('{target}'); give a config "
+                                   "file or name to analyze it with overrides"])
             stored = read_run(target)
         else:
             path = resolve(target, "configs", "TARGET", say)
