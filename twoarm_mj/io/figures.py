@@ -46,7 +46,7 @@ _RATIOS = [1.15, 1.0, 0.85]  # forces, motion, error
 TITLE_WIDTH = 90  # characters of a plot.png title line
 
 
-def _gains(cfg: Config) -> str:
+def _gains(cfg: Config) -> list[str]:
     """Each arm's gains: K_p and K_d for a built-in law, the params of a law of your own."""
     def number(x) -> bool:
         return isinstance(x, (int, float)) and not isinstance(x, bool)
@@ -54,7 +54,7 @@ def _gains(cfg: Config) -> str:
     def fmt(v):  # a gain vector as "900" or "[1000, 1000, 100]"; anything else as short_repr gives it
         if isinstance(v, (list, tuple)) and 0 < len(v) <= 6 and all(number(x) for x in v):
             return f"{v[0]:g}" if len(set(v)) == 1 else "[" + ", ".join(f"{x:g}" for x in v) + "]"
-        return f"{v:g}" if number(v) else short_repr(v, 40).replace("; ", ", ")
+        return f"{v:g}" if number(v) else short_repr(v, 40)
 
     def arm(name: str) -> str:
         section = getattr(cfg, name)
@@ -63,7 +63,7 @@ def _gains(cfg: Config) -> str:
             return f"{name}{law} K_p {fmt(section.kp)}, K_d {fmt(section.kd)}"
         return f"{name}{law}" + "".join(f", {k} {fmt(v)}" for k, v in section.params.items())
 
-    return f"{arm('leader')}; {arm('follower')}"
+    return [arm("leader"), arm("follower")]
 
 
 def _sensor(cfg: Config) -> str:
@@ -196,9 +196,10 @@ def run_figure(trace: Trace, summary: Summary, cfg: Config, title: str) -> Figur
     _legend_above(ax_e, handles[nf + 4:], "position error of the object centre, actual - desired")
     _zoom(ax_f, handles[:nf], c, summary)
     sensor = _sensor(cfg)
-    gains = _gains(cfg)
+    arms = _gains(cfg)
+    gains = "; ".join(arms)
     if len(gains) > TITLE_WIDTH:  # a line per arm, long params wrapped (800 px hold ~95 characters), 4 lines at most
-        lines = [line for part in gains.split("; ") for line in textwrap.wrap(part, TITLE_WIDTH)]
+        lines = [line for part in arms for line in textwrap.wrap(part, TITLE_WIDTH)]
         gains = "\n".join(lines[:4]) + (" ..." if len(lines) > 4 else "")
     head = fig.suptitle(f"{title}\n{gains}" + (f"\n{sensor}" if sensor else ""), fontsize="medium")
     _lay_out(fig, [[[ax_f]], [[ax_m, ax_y]], [[ax_e]]], _RATIOS, head)

@@ -13,7 +13,7 @@ from pydantic import BaseModel, ValidationError
 from twoarm_mj.errors import short_repr as _short
 from twoarm_mj.model.config import Config, DisturbanceConfig
 
-__all__ = ["describe", "suggest"]
+__all__ = ["describe", "unknown_key"]
 
 
 def describe(exc: ValidationError) -> list[str]:
@@ -24,10 +24,7 @@ def describe(exc: ValidationError) -> list[str]:
         # pydantic puts a union member's tag in the path: disturbance.leader.0.decay.tau
         loc = [p for i, p in enumerate(raw) if not (i and raw[i - 1].isdigit() and p in _TAGS)]
         if err["type"] == "extra_forbidden":
-            allowed = _keys_at(raw[:-1])
-            hint = suggest(loc[-1], allowed)
-            lines.append(f"{'.'.join(loc)}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
-                         + f"; allowed here: {', '.join(allowed)}")
+            lines.append(unknown_key(".".join(loc), _keys_at(raw[:-1])))
             continue
         if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
             got = err["input"].get("kind") if isinstance(err["input"], dict) else None
@@ -82,7 +79,14 @@ def _keys_at(loc: list[str]) -> list[str]:
 _NUMBERS = {2: "two", 3: "three", 4: "four"}
 
 
-def suggest(word: str, allowed: list[str]) -> list[str]:
+def unknown_key(field: str, allowed: list[str]) -> str:
+    """The line for a key that is not allowed at ``field`` (its last part), with a suggestion."""
+    hint = _suggest(field.rsplit(".", 1)[-1], allowed)
+    return (f"{field}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+            + f"; allowed here: {', '.join(allowed)}")
+
+
+def _suggest(word: str, allowed: list[str]) -> list[str]:
     """The allowed key the user probably meant: one the word starts with or that starts with it
     (``simulation`` -> ``sim``), else the closest spelling."""
     lowered = word.lower()

@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from twoarm_mj.errors import ConfigError, short_repr
 from twoarm_mj.model.config import Integrator
 from twoarm_mj.model.loading import config_reference, read_yaml_file
-from twoarm_mj.model.messages import suggest
+from twoarm_mj.model.messages import unknown_key
 
 __all__ = ["axis_column", "axis_unit", "check_columns", "SweepSpec", "RandomSpec", "RefineSpec", "load_sweep", "MAX_POINTS"]
 
@@ -166,10 +166,7 @@ def _describe_sweep(exc: ValidationError) -> list[str]:
         field = ".".join(["sweep", *loc])
         msg = err["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
         if err["type"] == "extra_forbidden":
-            allowed = list((_MODELS.get(loc[0]) if len(loc) > 1 else SweepSpec).model_fields)
-            hint = suggest(loc[-1], allowed)
-            lines.append(f"{field}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
-                         + f"; allowed here: {', '.join(allowed)}")
+            lines.append(unknown_key(field, list((_MODELS.get(loc[0]) if len(loc) > 1 else SweepSpec).model_fields)))
             continue
         if err["type"] == "missing":
             msg = "missing, and required"
