@@ -25,7 +25,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from twoarm_mj.errors import ConfigError, short_repr as _short
-from twoarm_mj.laws import check_laws
+from twoarm_mj.laws import builtin_laws, check_laws
 from twoarm_mj.model.config import Config
 from twoarm_mj.model.kinematics import check_reachable
 from twoarm_mj.model.messages import describe as _describe
@@ -118,7 +118,7 @@ def validate(merged: dict) -> Config:
     except ValidationError as exc:
         raise ConfigError(_describe(exc)) from None
     _checked(cfg.scene.model_dump_json() + cfg.task.model_dump_json(), check_reachable, cfg)
-    if ":" in cfg.leader.law or ":" in cfg.follower.law:
+    if not builtin_laws(cfg):
         check_laws(cfg)  # a law of your own: its module may have been edited since (a notebook)
     else:
         _checked(json.dumps([cfg.leader.law, cfg.leader.params, cfg.follower.law, cfg.follower.params,

@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 from matplotlib.figure import Figure
 
+from twoarm_mj.io.figure_layout import save
 from twoarm_mj.sweep.spec import axis_column, axis_unit
 
 __all__ = ["write_map", "map_figure", "axis_label"]
@@ -36,10 +37,7 @@ def axis_label(key: str) -> str:
 
 def write_map(table: pa.Table, keys: list[str], path: str | Path) -> None:
     """Draw the map of ``table`` (results.parquet) over ``keys[:2]`` into ``path``."""
-    fig = map_figure(table, keys)
-    tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
-    fig.savefig(tmp)
-    tmp.replace(path)
+    save(map_figure(table, keys), path)
 
 
 def map_figure(table: pa.Table, keys: list[str]) -> Figure:

@@ -121,7 +121,8 @@ class Sweep:
                     shutil.rmtree(path)
                 elif path.exists() or path.is_symlink():
                     path.unlink()
-        finished = [c for c in range(len(self.chunks)) if c not in set(self.pending())]
+        pending = set(self.pending())
+        finished = [c for c in range(len(self.chunks)) if c not in pending]
         has_chunks = (self.out / "chunks").is_dir() and any((self.out / "chunks").glob("*.parquet"))
         if has_chunks and self.spec.refine is not None:
             finished = list(range(len(self.chunks)))  # a refinement's chunks mix points: all must match
