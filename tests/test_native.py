@@ -97,6 +97,15 @@ def test_the_native_loop_keeps_the_python_loops_saturation_counts():
     assert py.trace["sat_follower"].sum() > 0, "the limits are reached"
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the reference law overflows on purpose
+def test_both_loops_stop_a_non_finite_torque_naming_the_law_that_gave_it():
+    runs = {backend: Simulation(load_config("configs/fig3_critical.yaml", [
+        "follower.kp=1e308", "sim.duration=0.05", f"sim.backend={backend}"])).run() for backend in ("native", "python")}
+    assert runs["native"].backend == "native"
+    native, python = (runs[b].divergence for b in ("native", "python"))
+    assert native == python and native.reason.startswith("non-finite torque from follower.law paper")
+
+
 def test_a_compiled_chunk_gives_the_reference_loops_rows_and_traces():
     sets = [CASES[c] for c in ("fig3", "fig5 diverges", "controller model", "sensing", "torque limits",
                                "decoupled, disturbed", "Euler, held torques")]
